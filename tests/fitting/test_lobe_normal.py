@@ -70,3 +70,38 @@ def test_default_iterations_converge_from_eq13_offset(lights, rng):
     assert np.mean(err) < 0.05 and np.percentile(err, 95) < 0.2
     rel = np.abs(np.concatenate([np.asarray(res.sigma[:, 0]) / np.asarray(sx), np.asarray(res.sigma[:, 1]) / np.asarray(sy)]) - 1)
     assert np.mean(rel) < 0.01
+
+
+def test_light_subset_has_the_same_optimum_as_all_lights(lights, rng):
+    """The hot path fits on the 64 lights nearest the mirror direction; on noiseless data its optimum
+    is the full-set optimum (normal to < 0.01°, σ to 0.1 %), and the truth."""
+    from polarfield.fitting.lobe_normal import LOBE_LIGHTS
+
+    d, n, wo, sx, sy, sig = render(lights, rng, 64)
+    n0 = jnp.asarray(perturb(rng, np.asarray(n), 3))
+    full = fit_lobe_and_normal(sig, d, wo, n0, None, REF, iterations=15, lights=0)
+    sub = fit_lobe_and_normal(sig, d, wo, n0, None, REF, iterations=15, lights=LOBE_LIGHTS)
+    assert np.asarray(angle_deg(sub.normal, full.normal)).max() < 0.01
+    np.testing.assert_allclose(sub.sigma, full.sigma, rtol=1e-3)
+    err = np.asarray(angle_deg(sub.normal, n))
+    assert err.mean() < 0.005 and err.max() < 0.05
+
+
+def test_lights_near_mirror(lights, rng):
+    """Each pixel's subset starts at the rig light nearest its mirror direction and holds the lights
+    nearest that one; the traced table (lax.top_k) equals the concrete one (numpy)."""
+    from polarfield.fitting.lobe_normal import lights_near_mirror, lobe_neighbourhoods
+
+    d = jnp.asarray(lights[0], jnp.float32)
+    n = jnp.asarray(random_normals(rng, 16, 40), jnp.float32)
+    wo = jnp.tile(jnp.asarray([[0.0, 0.0, 1.0]], jnp.float32), (16, 1))
+    idx = np.asarray(lights_near_mirror(d, wo, n, 32))
+    r = 2 * np.sum(np.asarray(n) * np.asarray(wo), -1, keepdims=True) * np.asarray(n) - np.asarray(wo)
+    dd = np.asarray(d)
+    assert np.array_equal(idx[0], np.argmax(dd @ r.T, axis=0))
+    for p in range(16):
+        cos = dd[idx[0, p]] @ dd[idx[:, p]].T
+        assert np.all(cos >= np.sort(dd @ dd[idx[0, p]])[-32] - 1e-6)  # the 32 nearest
+    concrete = np.asarray(lobe_neighbourhoods(d, 32))
+    traced = np.asarray(jax.jit(lambda x: lobe_neighbourhoods(x, 32))(d))
+    assert np.array_equal(concrete[:, 0], np.arange(346)) and np.array_equal(np.sort(concrete, 1), np.sort(traced, 1))

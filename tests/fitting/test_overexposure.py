@@ -79,3 +79,23 @@ def test_depth_limited_search_ignores_deep_gaps():
     y_fast = np.asarray(remove_overexposure(jnp.asarray(x), 0.5, 0.01, 1, depth=8))
     assert not np.array_equal(y_full, x)  # the literal reading damages the lowest lit sample
     np.testing.assert_array_equal(y_fast, x)
+
+
+@pytest.mark.parametrize("pulsed", [0, 3, 40, 200])
+@pytest.mark.parametrize("scope", ["global", "pixel"])
+def test_compact_search_equals_searching_every_column(rng, pulsed, scope):
+    """The hot path gathers the columns whose range exceeds ε (and, after the first iteration, the
+    columns the previous one changed) when few enough; the result is bit-identical to searching every
+    column, for every capacity tier (a handful, a quarter, more than a quarter pulsed)."""
+    n, p = 96, 256
+    x = 0.3 * rng.random((n, p))
+    cols = rng.choice(p, size=pulsed, replace=False)
+    x[rng.integers(0, n, pulsed), cols] += 2.0
+    x[rng.integers(0, n, pulsed), cols] += 1.5  # a second pulse: the second iteration has work
+    x = jnp.asarray(x, jnp.float32)
+    delta = None if scope == "pixel" else 0.01
+    for mode in ("single", "cluster"):
+        full = remove_overexposure(x, 0.5, delta, mode=mode, delta_scope=scope, compact=None)
+        fast = remove_overexposure(x, 0.5, delta, mode=mode, delta_scope=scope)
+        np.testing.assert_array_equal(np.asarray(fast), np.asarray(full))
+        assert int(jnp.sum(fast != x)) >= (2 * pulsed if mode == "single" else pulsed)

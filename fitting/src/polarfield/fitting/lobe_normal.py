@@ -18,12 +18,20 @@ the tangent frame ``t(n)`` of the reference-axis rule:
 ``dE = −½ dcos_o/cos_o + (c − ½) dcos_i/cos_i − e^{−2q₀} dU − e^{−2q₁} dV`` (``c = 1`` with the
 foreshortening cosine), ``U = (h·t)²/D``, ``V = (h·b)²/D``, ``D = (1 + h·n)/2`` (or ``(h·n)²``),
 and ``dφ = φ (dE − Σ_K φ² dE)`` for ``φ = f/||f||``.
+
+**Light subset (hot path).** The fit runs on the ``lights`` lights nearest the mirror direction of the
+starting normal (:func:`lights_near_mirror`: the rig light closest to it and its nearest neighbours
+by angle, from a table built once per batch), not on all ``N``. On noiseless data any subset that
+constrains the lobe has the true ``(n, σ)`` as its optimum; the default 64 of Light Stage X's 346
+lights is a cone of ≈ 50° around the mirror direction, which holds a σ = 0.4 lobe out to ``e^{-1}``
+in the half-vector (tested against the full set). ``lights=0`` uses every light.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -31,13 +39,35 @@ from jaxtyping import Array, Float, Int
 from .codes import Code, flag
 from .linalg import normalize, tangent_basis
 from .lm import lm_k
-from .lobe_fit import SIGMA_MAX, SIGMA_MIN
+from .lobe_fit import INIT_GRID, SIGMA_MAX, SIGMA_MIN
 from .ward import effective_reference_axis
 
 #: Joint LM iterations.
 ITERATIONS = 5
 #: Smallest cosine kept in the log terms (grazing lights and views).
 COS_MIN = 1e-3
+#: Lights per pixel in the joint fit (the module docstring); 0 = all.
+LOBE_LIGHTS = 64
+
+
+def lobe_neighbourhoods(directions: Float[Array, "N 3"], m: int) -> Int[Array, "N m"]:
+    """Row ``j``: the `m` lights nearest light ``j`` by angle, nearest first (``j`` itself first).
+
+    Built with numpy when the directions are concrete (a constant of a jitted caller: XLA would
+    otherwise constant-fold the top-k for seconds), with ``lax.top_k`` when they are traced."""
+    try:
+        d = np.asarray(directions, np.float64)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return jax.lax.top_k(directions @ directions.T, m)[1]
+    return jnp.asarray(np.argsort(-(d @ d.T), axis=1, kind="stable")[:, :m], jnp.int32)
+
+
+def lights_near_mirror(directions, omega_o, normal, m: int) -> Int[Array, "m P"]:
+    """Per pixel, the `m` lights nearest the rig light closest to the mirror direction
+    ``r = 2(n·ω_o)n − ω_o`` of `normal`: ``(m, P)`` indices into `directions`."""
+    r = 2 * jnp.sum(normal * omega_o, -1, keepdims=True) * normal - omega_o
+    nearest = jnp.argmax(directions @ r.T, axis=0)
+    return lobe_neighbourhoods(directions, m)[nearest].T
 
 
 class LobeNormal(NamedTuple):
@@ -48,16 +78,28 @@ class LobeNormal(NamedTuple):
     code: Int[Array, " P"]
 
 
-def problem(signal, directions, omega_o, normal_init, reference_axis, form: str = "paper", ward_cos: bool = True):
+def problem(signal, directions, omega_o, normal_init, reference_axis, form: str = "paper", ward_cos: bool = True,
+            lights: int = LOBE_LIGHTS):
     """The least-squares problem of the joint fit: ``(evaluate, cost, update, has)`` for :func:`lm_k`,
-    with state ``(n (P,3), q = log σ (P,2))``; the lit set is fixed from `normal_init`."""
+    with state ``(n (P,3), q = log σ (P,2))``; the lit set is fixed from `normal_init`, on the
+    `lights` lights nearest its mirror direction (0: all)."""
     dt = signal.dtype
     L = directions.astype(dt)
-    io = L @ omega_o.T
+    if 0 < lights < L.shape[0]:
+        idx = lights_near_mirror(L, omega_o, normal_init, lights)
+        comp = [L[:, c][idx] for c in range(3)]  # (m, P) each
+        signal = jnp.take_along_axis(signal, idx, axis=0)
+    else:
+        comp = [L[:, c:c + 1] for c in range(3)]  # (N, 1) each, broadcast over pixels
+
+    def ldot(v):  # ω_k·v per light and pixel, fused elementwise instead of a GEMM
+        return comp[0] * v[None, :, 0] + comp[1] * v[None, :, 1] + comp[2] * v[None, :, 2]
+
+    io = ldot(omega_o)
     hh = 2 + 2 * io
     hok = hh > 1e-12
     inv_h = 1 / jnp.sqrt(jnp.where(hok, hh, 1))
-    K = ((L @ normal_init.T) > 0) & (jnp.sum(omega_o * normal_init, -1)[None, :] > 0) & hok
+    K = ((ldot(normal_init)) > 0) & (jnp.sum(omega_o * normal_init, -1)[None, :] > 0) & hok
     w = K.astype(dt)
     i2 = jnp.sum(w * signal * signal, 0)
     has = (i2 > 0) & (jnp.sum(w * signal, 0) > 0)
@@ -76,11 +118,11 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         wn = jnp.sqrt(jnp.maximum(pix(wv, wv), 1e-30))[:, None]
         t = wv / wn
         b = jnp.cross(n, t)
-        cos_i = jnp.maximum(L @ n.T, COS_MIN)
+        cos_i = jnp.maximum(ldot(n), COS_MIN)
         cos_o = jnp.maximum(pix(omega_o, n), COS_MIN)
-        hn = (L @ n.T + pix(omega_o, n)[None, :]) * inv_h
-        ht = (L @ t.T + pix(omega_o, t)[None, :]) * inv_h
-        hb = (L @ b.T + pix(omega_o, b)[None, :]) * inv_h
+        hn = (ldot(n) + pix(omega_o, n)[None, :]) * inv_h
+        ht = (ldot(t) + pix(omega_o, t)[None, :]) * inv_h
+        hb = (ldot(b) + pix(omega_o, b)[None, :]) * inv_h
         if form == "tan2":
             D = jnp.maximum(hn * hn, 1e-12)
         else:
@@ -113,14 +155,14 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         e1, e2 = tangent_basis(n)
         cols = []
         for e in (e1, e2):
-            dcos_i = L @ e.T
+            dcos_i = ldot(e)
             dcos_o = pix(omega_o, e)
             dhn = (dcos_i + dcos_o[None, :]) * inv_h
             dw = -pix(g["a"], e)[:, None] * n - g["an"] * e
             dtv = (dw - g["t"] * pix(g["t"], dw)[:, None]) / g["wn"]
             dbv = jnp.cross(e, g["t"]) + jnp.cross(n, dtv)
-            dht = (L @ dtv.T + pix(omega_o, dtv)[None, :]) * inv_h
-            dhb = (L @ dbv.T + pix(omega_o, dbv)[None, :]) * inv_h
+            dht = (ldot(dtv) + pix(omega_o, dtv)[None, :]) * inv_h
+            dhb = (ldot(dbv) + pix(omega_o, dbv)[None, :]) * inv_h
             dD = dhn * (2 * g["hn"] if form == "tan2" else 0.5)
             dU = (2 * g["ht"] * dht - g["U"] * dD) / g["D"]
             dV = (2 * g["hb"] * dhb - g["V"] * dD) / g["D"]
@@ -149,16 +191,32 @@ def fit_lobe_and_normal(
     directions: Float[Array, "N 3"],
     omega_o: Float[Array, "P 3"],
     normal_init: Float[Array, "P 3"],
-    sigma_init: Float[Array, "P 2"],
+    sigma_init: Float[Array, "P 2"] | None,
     reference_axis,
     iterations: int = ITERATIONS,
     form: str = "paper",
     ward_cos: bool = True,
+    lights: int = LOBE_LIGHTS,
 ) -> LobeNormal:
-    """Jointly refine ``n_s`` and σ; see the module docstring. Inputs as in :func:`fit_sigma`."""
-    evaluate, _, update, has = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos)
+    """Jointly refine ``n_s`` and σ; see the module docstring. Inputs as in :func:`fit_sigma`;
+    `sigma_init` ``None`` starts from the best isotropic width of :data:`INIT_GRID` at `normal_init`
+    (A24), evaluated on the same light subset."""
+    evaluate, cost, update, has = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights)
     lo, hi = float(np.log(SIGMA_MIN)), float(np.log(SIGMA_MAX))
-    q0 = jnp.log(jnp.clip(sigma_init, SIGMA_MIN, SIGMA_MAX))
+    if sigma_init is None:
+        dt = signal.dtype
+        p = signal.shape[1]
+        best_c = jnp.full((p,), jnp.inf, dt)
+        best_q = jnp.full((p,), np.log(0.2), dt)
+        for s in INIT_GRID:
+            qs = jnp.full((p,), np.log(s), dt)
+            c = cost((normal_init, jnp.stack([qs, qs], -1)))
+            better = c < best_c
+            best_c = jnp.where(better, c, best_c)
+            best_q = jnp.where(better, qs, best_q)
+        q0 = jnp.stack([best_q, best_q], -1)
+    else:
+        q0 = jnp.log(jnp.clip(sigma_init, SIGMA_MIN, SIGMA_MAX))
     res = lm_k((normal_init, q0), evaluate, update, iterations)
     n, q = res.x
     at_bound = jnp.any((q <= lo + 1e-6) | (q >= hi - 1e-6), axis=-1)

@@ -27,6 +27,8 @@ from jaxtyping import Array, Float
 M_PAPER = 2
 #: Ranks searched for the first large gap on the hot path (see `depth`).
 SEARCH_DEPTH = 8
+#: Hot path: capacities, as fractions of the columns, of the compact passes (see `compact`).
+COMPACT_FRACTIONS = (1 / 16, 1 / 4)
 
 
 def global_delta(signal) -> float:
@@ -43,6 +45,7 @@ def remove_overexposure(
     replace: Literal["neighbour", "ambient"] = "neighbour",
     delta_scope: Literal["global", "pixel"] = "global",
     depth: int | None = SEARCH_DEPTH,
+    compact: tuple[float, ...] | None = COMPACT_FRACTIONS,
 ) -> Float[Array, "N P"]:
     """Remove overexposure pulses from light-major signals (Alg 1, recommended reading).
 
@@ -58,6 +61,11 @@ def remove_overexposure(
       sorts the whole signal (the exact reading). The two agree whenever the pulse holds at most
       `depth` samples; a first large gap deeper than that is not an overexposure pulse (a cast-shadow
       edge, say) and is left alone — the failure mode of the literal reading noted in §4.1.
+    - `compact`: a column whose range ``max − min`` is at most ``ε`` has no gap above ``ε``, so Alg 1
+      leaves it unchanged. When at most a fraction ``c`` of the columns (the smallest ``c`` of
+      `compact` that holds them) has a larger range, only those are gathered and searched (exact:
+      the result is the same, tested); otherwise every column is. Iterations after the first search
+      only the columns the previous one changed. ``None`` searches every column every iteration.
 
     **Returns:** the cleaned signals, same shape and lighting order.
 
@@ -79,7 +87,7 @@ def remove_overexposure(
     eps = jnp.asarray(epsilon, signal.dtype)
     rank_ids = jnp.arange(n, dtype=jnp.int32)[:, None]
 
-    def one_iteration_topk(_, lam):
+    def one_iteration_topk(lam, d):
         # The r-th distinct value is the max of the values below the (r−1)-th: each pass is one
         # read-only reduction of `lam` (no masked copy of the stack is written per pass).
         vals = [jnp.max(lam, axis=0, keepdims=True)]
@@ -103,7 +111,7 @@ def remove_overexposure(
             hit = (rank_ids == last) & has
         return jnp.where(hit, new, lam)
 
-    def one_iteration(_, lam):
+    def one_iteration(lam, d):
         # Sort by value, descending, carrying the original (lighting-order) index along (A3).
         neg, order = jax.lax.sort((-lam, jnp.broadcast_to(rank_ids, lam.shape)), dimension=0, num_keys=1)
         s = -neg
@@ -123,7 +131,36 @@ def remove_overexposure(
         return jnp.where(hit, new, lam)
 
     step = one_iteration if depth is None else one_iteration_topk
-    return jax.lax.fori_loop(0, iterations, step, signal)
+    cols = signal.shape[1]
+    caps = sorted({int(cols * c) for c in (compact or ())} - {0})
+    caps = [c for c in caps if c < cols]
+    if not caps:
+        return jax.lax.fori_loop(0, iterations, lambda _, lam: step(lam, d), signal)
+
+    def on_columns(lam, active):
+        """One iteration, searching only the `active` columns when few enough to gather."""
+        def few(cap):
+            def go(x):
+                # Padding repeats column 0; every copy gives the same result, so the scatter is exact.
+                idx = jnp.nonzero(active, size=cap, fill_value=0)[0]
+                dd = d[:, idx] if d.shape[1] > 1 else d
+                return x.at[:, idx].set(step(x[:, idx], dd))
+            return go
+
+        branches = [few(c) for c in caps] + [lambda x: step(x, d)]
+        which = jnp.searchsorted(jnp.asarray(caps), jnp.sum(active))  # first capacity >= count, else all
+        return jax.lax.switch(which, branches, lam)
+
+    # Exact shortcuts: a column whose range is at most ε has no gap above ε; a column the previous
+    # iteration left unchanged has none either.
+    active = (jnp.max(signal, axis=0) - jnp.min(signal, axis=0)) > eps
+    lam = signal
+    for it in range(iterations):
+        new = on_columns(lam, active)
+        if it + 1 < iterations:
+            active = jnp.any(new != lam, axis=0)
+        lam = new
+    return lam
 
 
 def suggest_epsilon(saturation: float | None, high_percentile: float | None = None, fraction: float = 0.5) -> float:

@@ -61,6 +61,8 @@ class FitConfig:
     #: "none": the literal paper (n_s from Eq 13, σ from Eq 15 with it).
     specular_refine: str = "joint"
     joint_iterations: int = lobe_normal.ITERATIONS
+    #: Lights per pixel in the joint fit, nearest the specular peak (lobe_normal.py); 0 = all.
+    lobe_lights: int = lobe_normal.LOBE_LIGHTS
     lobe_form: str = "paper"  # "paper" | "tan2"
     #: Foreshortening cosine in the σ fit. On by default: the simulated and real radiance carry the
     #: cosine (method.md §10.6 renders with it); the paper's printed form (False) biases σ.
@@ -163,6 +165,14 @@ def _fit_batch_jit(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_a
     return {name: v.reshape((p,) + v.shape[2:]) for name, v in out.items()}
 
 
+def _correlation(model, signal, valid):
+    """Cosine similarity of two ``(N, P)`` stacks over the `valid` lights, per pixel (0 when empty)."""
+    m = jnp.where(valid, model, 0)
+    i = jnp.where(valid, signal, 0)
+    den = jnp.sqrt(jnp.sum(m * m, 0) * jnp.sum(i * i, 0))
+    return jnp.where(den > 0, jnp.sum(m * i, 0) / jnp.where(den > 0, den, 1), 0)
+
+
 def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None):
     dt = cross.dtype
     dirs_d = dirs_d.astype(dt)
@@ -209,29 +219,35 @@ def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles
         nd = diffuse_normal.fit_diffuse_normal(gray_d, dirs_d, n_d0, config.diffuse_iterations, prefilter=config.prefilter)
         ns = specular_normal.fit_specular_normal(gray_s, dirs_s, omega_o, n_s0, config.specular_iterations, config.specular_clamp,
                                                  prefilter=config.prefilter)
-        t13, b13 = ward.tangent_frame(ns.normal, ref_axis.astype(dt))
-        geom = ward.lobe_geometry(dirs_s, omega_o, ns.normal, t13, b13, config.lobe_form, config.sigma_ward_cos)
-        # In joint mode Eq 15 is solved jointly with n_s below, from the isotropic-grid start.
-        lf = lobe_fit.fit_sigma(gray_s, geom, 0 if config.specular_refine == "joint" else config.lobe_iterations)
-        n_s, sigma, c_s, lobe_code = ns.normal, lf.sigma, ns.correlation, lf.code
         if config.specular_refine == "joint":
-            jn = lobe_normal.fit_lobe_and_normal(gray_s, dirs_s, omega_o, ns.normal, lf.sigma, ref_axis, config.joint_iterations,
-                                                 config.lobe_form, config.sigma_ward_cos)
+            # Eq 15 solved jointly with n_s, from the isotropic-grid start, on the lights around the
+            # specular peak (lobe_normal.py); the full-set lobe geometry is built once, after it.
+            jn = lobe_normal.fit_lobe_and_normal(gray_s, dirs_s, omega_o, ns.normal, None, ref_axis, config.joint_iterations,
+                                                 config.lobe_form, config.sigma_ward_cos, config.lobe_lights)
             n_s, sigma, c_s, lobe_code = jn.normal, jn.sigma, jn.correlation, jn.code
-        n_f, weights = fusion.fuse_normals(nd.normal, n_s, nd.correlation, c_s)
-        t, b = ward.tangent_frame(n_s, ref_axis.astype(dt))
-        if config.specular_refine == "joint":
+            t, b = ward.tangent_frame(n_s, ref_axis.astype(dt))
             geom = ward.lobe_geometry(dirs_s, omega_o, n_s, t, b, config.lobe_form, config.sigma_ward_cos)
+        else:
+            t, b = ward.tangent_frame(ns.normal, ref_axis.astype(dt))
+            geom = ward.lobe_geometry(dirs_s, omega_o, ns.normal, t, b, config.lobe_form, config.sigma_ward_cos)
+            lf = lobe_fit.fit_sigma(gray_s, geom, config.lobe_iterations)
+            n_s, sigma, c_s, lobe_code = ns.normal, lf.sigma, ns.correlation, lf.code
+        lobe_fit_shape = ward.ward_from_geometry(geom, sigma[:, 0], sigma[:, 1])
+        if config.specular_refine == "joint" and config.lobe_lights:
+            # The joint fit saw only the lights around the peak; fusion weighs c_s against c_d, a
+            # correlation over every lit light, so c_s is taken over every lit light too.
+            c_s = _correlation(lobe_fit_shape, gray_s, geom.valid)
+        n_f, weights = fusion.fuse_normals(nd.normal, n_s, nd.correlation, c_s)
         aniso, rough = anisotropy.anisotropy_roughness(sigma, config.literal_anisotropy)
         rho_d = albedo_refinement.refine_diffuse_albedo(lam_d, dirs_d, nd.normal, kappa)
         if config.rho_s_ward_cos == config.sigma_ward_cos:
-            geom_r = geom
+            lobe = lobe_fit_shape
         else:
             geom_r = ward.lobe_geometry(dirs_s, omega_o, n_s, t, b, config.lobe_form, config.rho_s_ward_cos)
-        lobe = ward.ward_from_geometry(geom_r, sigma[:, 0], sigma[:, 1])
+            lobe = ward.ward_from_geometry(geom_r, sigma[:, 0], sigma[:, 1])
         rho_s = albedo_refinement.refine_specular_albedo(gray_s, lobe, kappa)
         # Eq 17 divides by Σ g²: where the lobe barely reaches the sampled lights it explodes.
-        lobe_energy = a_k @ lobe if config.rho_s_ward_cos else a_k @ (lobe * jnp.maximum(geom_r.cos_i, 0))
+        lobe_energy = a_k @ lobe if config.rho_s_ward_cos else a_k @ (lobe * jnp.maximum(geom.cos_i, 0))
         unsampled = lobe_energy < UNSAMPLED_ENERGY
         rho_s = jnp.where(unsampled, rho_s0, rho_s)
         lobe_code = lobe_code | flag(unsampled, Code.UNSAMPLED_LOBE)

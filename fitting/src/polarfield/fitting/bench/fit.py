@@ -6,7 +6,8 @@ All on this machine, in one run, N = 346 (Light Stage X), float32, synthetic sph
   (``fit_batch``, every step, excluding EXR decoding), for ``paper`` and ``ma2007``;
 - the same sub-problems solved by optimistix (BFGS / LevenbergMarquardt) and by the paper's jaxopt
   configuration (LBFGS backtracking for the normals, LBFGS zoom for the albedos, GaussNewton
-  ``maxiter=500`` for σ), vmapped, on ``--ref-pixels``; their end-to-end figure replaces our solver
+  ``maxiter=500`` for σ), vmapped, on ``--ref-pixels`` (default: the same batch size as ours, since
+  under ``vmap`` a batch runs until its slowest pixel stops); their end-to-end figure replaces our solver
   steps by theirs and keeps our closed-form steps;
 - EXR decoding px/s on its own line (a synthetic capture written and read back band by band);
 - peak resident memory of a synthetic 2048×2048 fit (346 × 2 frames, streamed), in a subprocess.
@@ -31,13 +32,17 @@ from .solvers import PAPER_CONFIGURATION, make_solver, time_solver
 GIB = 1024**3
 
 
-def _rate(fn, args, p, repeat=2):
+def _rate(fn, args, p, repeat=3):
+    """px/s of the jitted `fn`: the best of `repeat` timed calls after a warm-up (compile) call
+    (the best, not the mean, because the shared machine's noise only ever adds time)."""
     j = jax.jit(fn)
     jax.block_until_ready(j(*args))
-    t0 = time.perf_counter()
+    best = float("inf")
     for _ in range(repeat):
+        t0 = time.perf_counter()
         jax.block_until_ready(j(*args))
-    return p * repeat / (time.perf_counter() - t0)
+        best = min(best, time.perf_counter() - t0)
+    return p / best
 
 
 def step_rates(p: int) -> dict:
@@ -137,8 +142,9 @@ def memory_2048(size: int = 2048, fill: float = 0.15) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run(pixels=4096, ref_pixels=256, memory=True, memory_size=2048, exr=True, stream=None) -> dict:
+def run(pixels=4096, ref_pixels=None, memory=True, memory_size=2048, exr=True, stream=None) -> dict:
     stream = stream or sys.stdout
+    ref_pixels = ref_pixels or pixels
     pr = lambda *a: print(*a, file=stream, flush=True)  # noqa: E731
     dev = jax.devices()[0]
     pr(f"bench-fit: N = 346 lights, float32, batch {pixels} px (references: {ref_pixels} px), device {dev.platform} ({dev.device_kind}), {os.cpu_count()} CPUs")
@@ -169,6 +175,18 @@ def run(pixels=4096, ref_pixels=256, memory=True, memory_size=2048, exr=True, st
     pr(f"  ours (ma2007 baseline)     {sr['end_to_end']['ma2007']:>12,.0f}")
     for k, v in e2e_ref.items():
         pr(f"  {k:26s} {v:>12,.0f}   (ours: {ours / v:.1f}x with the joint refinement, {lit / v:.1f}x literal)")
+    # The solver stage alone: the five sub-problems, where the configurations differ.
+    st = sr["steps"]
+    t_ours = sum(1 / st[k] for k in ("diffuse normal (Eq 12, active set)", "specular normal (Eq 13, closed form)",
+                                      "joint n_s + sigma refinement (LM)", "albedo refinement (Eq 16-17)"))
+    t_lit = t_ours - 1 / st["joint n_s + sigma refinement (LM)"] + 1 / st["lobe sigma (Eq 15, LM)"]
+    res["solver_stage_us_per_px"] = {"ours": t_ours * 1e6, "ours literal": t_lit * 1e6}
+    pr("\nsolver stage only (n_d, rho_d, n_s, rho_s, sigma), us/px:")
+    pr(f"  ours: {t_ours * 1e6:.1f} (active set + Eq 13 closed form + joint n_s/sigma LM + albedos), literal {t_lit * 1e6:.1f} (Eq 15 LM instead of the joint fit)")
+    for k, d in ref.items():
+        t = sum(1 / d[s][0] for s in d)
+        res["solver_stage_us_per_px"][k] = t * 1e6
+        pr(f"  {k:26s} {t * 1e6:10.1f}   (ours: {t / t_ours:.1f}x faster with the joint refinement, {t / t_lit:.1f}x literal)")
     if exr:
         er = exr_decode_rate()
         res["exr_decode"] = er
@@ -184,7 +202,7 @@ def run(pixels=4096, ref_pixels=256, memory=True, memory_size=2048, exr=True, st
 def register_bench_fit(sub) -> None:
     p = sub.add_parser("fit", help="px/s per step and end to end vs optimistix and jaxopt; EXR decoding; memory of a 2048x2048 fit")
     p.add_argument("--pixels", type=int, default=4096)
-    p.add_argument("--ref-pixels", type=int, default=256)
+    p.add_argument("--ref-pixels", type=int, default=None, help="pixels of the reference solvers' vmapped batch (default: --pixels)")
     p.add_argument("--no-memory", action="store_true", help="skip the 2048x2048 memory run")
     p.add_argument("--memory-size", type=int, default=2048)
     p.add_argument("--no-exr", action="store_true")
