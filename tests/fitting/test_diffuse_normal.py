@@ -88,3 +88,26 @@ def test_gradient_of_correlation_finite_difference(lights, rng):
     h = 1e-6
     fd = np.array([(f(u0 + h * e) - f(u0 - h * e)) / (2 * h) for e in np.eye(3)])
     np.testing.assert_allclose(g, fd, atol=1e-7)
+
+
+def test_shadow_passes_reject_cast_shadows(lights, rng):
+    """Cast shadows ([P]): a wall blocks every light on one side of each pixel (above its attached
+    shadow), so Eq 12 as printed is pulled away from it by ~10°; two shadow passes cut that by > 4× (the
+    shallow shadows of grazing lights stay, by design), and an unshadowed pixel is left exactly as
+    Eq 12 gives it."""
+    d, normals, sig = setup(lights, rng, p=64, tilt=30)
+    blocked = (d[:, 0:1] > 0.6) & (d @ normals.T > 0)  # a wall on the +x side, seen by every pixel
+    shadowed = np.where(blocked, 0.02 * sig, sig)
+    init = perturb(rng, normals, 5)
+    plain = fit_diffuse_normal(jnp.asarray(shadowed), jnp.asarray(d), jnp.asarray(init))
+    fixed = fit_diffuse_normal(jnp.asarray(shadowed), jnp.asarray(d), jnp.asarray(init), shadow_passes=2)
+    e_plain = np.asarray(angle_deg(plain.normal, jnp.asarray(normals)))
+    e_fixed = np.asarray(angle_deg(fixed.normal, jnp.asarray(normals)))
+    assert e_plain.mean() > 5 and e_fixed.mean() < 0.25 * e_plain.mean(), (e_plain.mean(), e_fixed.mean())
+    kept = np.asarray(fixed.unshadowed)
+    deep = blocked & (d @ normals.T > 0.5)
+    assert (~kept[deep]).mean() > 0.9  # the deep shadows are found
+    clean = fit_diffuse_normal(jnp.asarray(sig), jnp.asarray(d), jnp.asarray(init), shadow_passes=2)
+    ref = fit_diffuse_normal(jnp.asarray(sig), jnp.asarray(d), jnp.asarray(init))
+    np.testing.assert_allclose(clean.normal, ref.normal, atol=1e-12)
+    assert np.asarray(clean.unshadowed)[d @ normals.T > 0].all()

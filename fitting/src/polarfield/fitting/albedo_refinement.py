@@ -16,11 +16,14 @@ from .linalg import safe_div
 
 
 def refine_diffuse_albedo(
-    diffuse: Float[Array, "N P 3"], directions: Float[Array, "N 3"], n_d: Float[Array, "P 3"], kappa: float = 1.0
+    diffuse: Float[Array, "N P 3"], directions: Float[Array, "N 3"], n_d: Float[Array, "P 3"], kappa: float = 1.0, mask=None
 ) -> Float[Array, "P 3"]:
-    """Eq 16: ``κ Σ s Ĩ_d / Σ s²`` per channel on the lit set of ``n_d``."""
+    """Eq 16: ``κ Σ s Ĩ_d / Σ s²`` per channel on the lit set of ``n_d`` (and `mask` ``(N, P)``, the
+    unshadowed samples of the diffuse-normal fit, when given)."""
     s = directions.astype(diffuse.dtype) @ n_d.T  # (N, P)
     s = jnp.maximum(s, 0)  # lit set K_d: s_k > 0
+    if mask is not None:
+        s = jnp.where(mask, s, 0)
     num = jnp.sum(s[:, :, None] * diffuse, 0)
     den = jnp.sum(s * s, 0)
     return kappa * safe_div(num, den[:, None])

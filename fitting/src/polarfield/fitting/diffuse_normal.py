@@ -7,6 +7,17 @@ The hot path starts from ``K = {k: n_init·ω_k > 0}`` (the paper's pre-filter, 
 active set a fixed number of times (``K`` recomputed from the current ``n``), one 3×3 solve per pixel
 per step; the sums are GEMMs over the light axis (``mᵀ @ [ωωᵀ]`` and ``(m·Ĩ)ᵀ @ ω``).
 
+Cast shadows ([P], ``shadow_passes``): the pre-filter drops only lights behind the tangent plane
+(attached shadows). A light blocked by other geometry still passes it, and its near-zero sample
+pulls the normal away from the light (≈ 15° on the built-in bowl). Each shadow pass takes the
+Lambertian prediction ``ŝ_k = c (n·ω_k)_+`` of the current fit (``c`` its least-squares scale),
+marks lit samples below ``shadow_fraction · ŝ_k`` whose shortfall ``ŝ_k − Ĩ_k`` exceeds
+``SHADOW_DEPTH · max ŝ`` as shadowed, and reruns the active set without them from the current
+normal. Unshadowed Lambertian pixels keep every sample (their residual is 0). Off by default:
+on the built-in bowl (cast shadows) it halves the diffuse-normal error, but where bright outliers
+inflate the Lambertian scale (the mirror ball's leaks and bloom) it rejects good samples and hurts
+(`docs/fitting.md`).
+
 Result codes: ``DEGENERATE`` where the lit directions do not span R³ (the previous normal is kept),
 ``ACTIVE_SET_CYCLING`` where ``K`` still changed in the last step, ``NONPOSITIVE_CORRELATION`` where
 ``C_d* ≤ 0``.
@@ -27,6 +38,13 @@ from .linalg import normalize, outer6, solve_sym3
 ACTIVE_SET_ITERATIONS = 5
 #: Fewest lit lights for a diffuse normal.
 MIN_LIGHTS = 3
+#: Cast-shadow rejection (module docstring): passes when enabled, and the fraction of the Lambertian
+#: prediction below which a lit sample counts as shadowed...
+SHADOW_PASSES = 2
+SHADOW_FRACTION = 0.5
+#: ... and whose shortfall exceeds this fraction of the pixel's brightest prediction (noise and
+#: grazing lights, where the prediction is small, are not taken for shadows).
+SHADOW_DEPTH = 0.2
 
 
 class DiffuseNormal(NamedTuple):
@@ -35,6 +53,8 @@ class DiffuseNormal(NamedTuple):
     normal: Float[Array, "P 3"]
     correlation: Float[Array, " P"]
     code: Int[Array, " P"]
+    #: ``(N, P)`` samples kept after the shadow passes (and `visible`); None without either.
+    unshadowed: object = None
 
 
 def correlation(normal: Float[Array, "P 3"], signal: Float[Array, "N P"], directions: Float[Array, "N 3"], mask: Float[Array, "N P"]):
@@ -71,6 +91,8 @@ def fit_diffuse_normal(
     fixed_set: bool = False,
     visible=None,
     prefilter: bool = True,
+    shadow_passes: int = 0,
+    shadow_fraction: float = SHADOW_FRACTION,
 ) -> DiffuseNormal:
     """Eq 12 by the closed form plus iterated active set (§6.2).
 
@@ -84,29 +106,48 @@ def fit_diffuse_normal(
       "without the paper's pre-filter" of App. B): one least-squares solve on all lights.
     - `visible`: optional ``(N, P)`` visibility ``v^k`` (§4.2) ANDed into every lit set ([P]: drops
       cast-shadowed samples as well as attached ones; off by default, as in Eq 12).
+    - `shadow_passes`, `shadow_fraction`: cast-shadow rejection (module docstring; 0 passes = Eq 12
+      as printed).
 
     **Returns:** :class:`DiffuseNormal` (normal, ``C_d`` at the normal on its final set, code).
     """
+    nd = _active_set(signal, directions, normal_init, iterations, fixed_set, visible, prefilter)
+    keep = visible
+    for _ in range(shadow_passes):
+        keep = unshadowed(signal, directions, nd.normal, shadow_fraction)
+        keep = keep if visible is None else keep & visible
+        nd = _active_set(signal, directions, nd.normal, iterations, fixed_set, keep, prefilter)
+    return nd._replace(unshadowed=keep)
+
+
+def unshadowed(signal: Float[Array, "N P"], directions: Float[Array, "N 3"], normal: Float[Array, "P 3"], fraction: float = SHADOW_FRACTION):
+    """``(N, P)``: samples at or above `fraction` of the least-squares Lambertian prediction at `normal`."""
+    s = jnp.maximum(directions @ normal.T, 0)
+    scale = jnp.sum(s * signal, 0) / jnp.maximum(jnp.sum(s * s, 0), 1e-30)
+    pred = scale[None, :] * s
+    deep = (pred - signal) > SHADOW_DEPTH * jnp.max(pred, 0)[None, :]
+    return ~((signal < fraction * pred) & deep)
+
+
+def _active_set(signal, directions, normal_init, iterations, fixed_set, visible, prefilter) -> DiffuseNormal:
     steps = 1 if (fixed_set or not prefilter) else iterations
 
+    def lit(n):
+        mask = (directions @ n.T) > 0 if prefilter else jnp.ones((directions.shape[0], n.shape[0]), bool)
+        return mask if visible is None else mask & visible
+
     def body(carry, _):
-        n, _, code_prev = carry
-        mask = (directions @ n.T) > 0
-        if not prefilter:
-            mask = jnp.ones_like(mask)
-        if visible is not None:
-            mask = mask & visible
+        # The lit set of the next step is computed once, from the normal this step returns.
+        n, mask, _, _, _ = carry
         n_new, c, ok = closed_form(signal, directions, mask)
         n_next = jnp.where(ok[:, None], n_new, n)
-        nxt = (directions @ n_next.T) > 0
-        if visible is not None:
-            nxt = nxt & visible
-        changed = jnp.any(nxt != mask, axis=0)
-        return (n_next, c, jnp.where(ok, 0, int(Code.DEGENERATE)).astype(jnp.int32)), changed
+        return (n_next, lit(n_next), mask, c, jnp.where(ok, 0, int(Code.DEGENERATE)).astype(jnp.int32)), None
 
     p = normal_init.shape[0]
-    init = (normal_init, jnp.zeros((p,), signal.dtype), jnp.zeros((p,), jnp.int32))
-    (n, c, code), changed = jax.lax.scan(body, init, None, length=steps)
-    code = code | flag(changed[-1] & (code == 0) & (not fixed_set), Code.ACTIVE_SET_CYCLING)
+    m0 = lit(normal_init)
+    init = (normal_init, m0, m0, jnp.zeros((p,), signal.dtype), jnp.zeros((p,), jnp.int32))
+    (n, mask_next, mask_last, c, code), _ = jax.lax.scan(body, init, None, length=steps)
+    changed = jnp.any(mask_next != mask_last, axis=0)  # the set still moved in the last step
+    code = code | flag(changed & (code == 0) & (not fixed_set), Code.ACTIVE_SET_CYCLING)
     code = code | flag(c <= 0, Code.NONPOSITIVE_CORRELATION)
     return DiffuseNormal(n, c, code)

@@ -74,6 +74,9 @@ class FitConfig:
     tau_min: float = shadow_removal.TAU_MIN
     zeta_percentile: float = visibility.ZETA_PERCENTILE
     literal_anisotropy: bool = False
+    #: Cast-shadow rejection passes of the diffuse normal ([P], diffuse_normal.py; 0 = Eq 12 as printed).
+    shadow_passes: int = 0
+    shadow_fraction: float = diffuse_normal.SHADOW_FRACTION
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -216,7 +219,8 @@ def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles
     }
     code = base_code
     if config.method == "paper":
-        nd = diffuse_normal.fit_diffuse_normal(gray_d, dirs_d, n_d0, config.diffuse_iterations, prefilter=config.prefilter)
+        nd = diffuse_normal.fit_diffuse_normal(gray_d, dirs_d, n_d0, config.diffuse_iterations, prefilter=config.prefilter,
+                                               shadow_passes=config.shadow_passes, shadow_fraction=config.shadow_fraction)
         ns = specular_normal.fit_specular_normal(gray_s, dirs_s, omega_o, n_s0, config.specular_iterations, config.specular_clamp,
                                                  prefilter=config.prefilter)
         if config.specular_refine == "joint":
@@ -239,7 +243,7 @@ def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles
             c_s = _correlation(lobe_fit_shape, gray_s, geom.valid)
         n_f, weights = fusion.fuse_normals(nd.normal, n_s, nd.correlation, c_s)
         aniso, rough = anisotropy.anisotropy_roughness(sigma, config.literal_anisotropy)
-        rho_d = albedo_refinement.refine_diffuse_albedo(lam_d, dirs_d, nd.normal, kappa)
+        rho_d = albedo_refinement.refine_diffuse_albedo(lam_d, dirs_d, nd.normal, kappa, nd.unshadowed)
         if config.rho_s_ward_cos == config.sigma_ward_cos:
             lobe = lobe_fit_shape
         else:

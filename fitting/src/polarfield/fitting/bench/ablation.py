@@ -41,6 +41,8 @@ VARIANTS = {
     "paper": ("paper", {}),
     "no preprocessing": ("paper", {"overexposure": False, "prefilter": False}),
     "ma2007": ("ma2007", {}),
+    # [P] extension, not in the verdict: the paper's method with cast-shadow rejection (diffuse_normal.py)
+    "paper + shadow passes": ("paper", {"shadow_passes": 2}),
 }
 
 
@@ -106,10 +108,10 @@ def verdict(rows: dict) -> str:
 def print_table(res, stream=None, labels=None) -> None:
     stream = stream or sys.stdout
     f = lambda v, pct=False: "–" if v is None else (f"{100 * v:.2f} %" if pct else f"{v:.3f}°")  # noqa: E731
-    print(f"{'capture':22s} {'variant':18s} {'normal error':>13s} {'rho_d error':>12s} {'rho_s error':>12s}", file=stream)
+    print(f"{'capture':22s} {'variant':22s} {'normal error':>13s} {'rho_d error':>12s} {'rho_s error':>12s}", file=stream)
     for cap, rows in res.items():
         for name, r in rows.items():
-            print(f"{Path(cap).name:22s} {name:18s} {f(r['normal_deg']):>13s} {f(r['rho_d_rel'], True):>12s} {f(r['rho_s_rel'], True):>12s}", file=stream)
+            print(f"{Path(cap).name:22s} {name:22s} {f(r['normal_deg']):>13s} {f(r['rho_d_rel'], True):>12s} {f(r['rho_s_rel'], True):>12s}", file=stream)
         label = f" ({labels[cap]})" if labels and cap in labels else ""
         print(f"{'':22s} verdict{label}: {verdict(rows)}", file=stream)
 

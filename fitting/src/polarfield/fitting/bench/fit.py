@@ -90,12 +90,14 @@ def step_rates(p: int) -> dict:
         return out
 
     r["zeta, visibility, occlusion, inter-reflection"] = _rate(vis, (gd, gs), p)
-    rig = Rig(b.dirs_d, b.dirs_s, b.solid_angles, b.reference_axis, 1.0)
     sc = {"epsilon_d": jnp.float32(eps), "epsilon_s": jnp.float32(eps), "delta_d": jnp.float32(1e-3), "delta_s": jnp.float32(1e-3)}
     fg = jnp.ones(p, bool)
     e2e = {}
     for name, cfg in (("paper", FitConfig()), ("paper, literal (no joint refinement)", FitConfig(specular_refine="none")), ("ma2007", FitConfig(method="ma2007"))):
-        e2e[name] = _rate(lambda c, pa, wo, f: fit_batch(c, pa, wo, f, rig, sc, cfg), (b.cross, b.parallel, b.omega_o, fg), p)
+        # The rig goes in as arguments, as in a real run (tiles.py): as closure constants XLA would
+        # constant-fold the light-neighbour table (seconds of compile time, and not the real program).
+        e2e[name] = _rate(lambda c, pa, wo, f, dd, ds, sa, ra: fit_batch(c, pa, wo, f, Rig(dd, ds, sa, ra, 1.0), sc, cfg),
+                          (b.cross, b.parallel, b.omega_o, fg, b.dirs_d, b.dirs_s, b.solid_angles, b.reference_axis), p)
     return {"steps": r, "end_to_end": e2e}
 
 
