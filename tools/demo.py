@@ -42,7 +42,7 @@ def main(argv=None) -> int:
 
     summary = json.loads((maps / "summary.json").read_text())
     print()
-    print(f"demo: rendered in {t1 - t0:.1f} s, fitted in {t2 - t1:.1f} s; capture in {capture}, maps in {maps}")
+    print(f"demo: rendered in {t1 - t0:.1f} s, fitted in {t2 - t1:.1f} s; capture in {capture}, maps in {maps}, report {maps / 'report.html'}")
     print_report(summary, args.camera)
     return 0
 

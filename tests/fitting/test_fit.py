@@ -140,3 +140,20 @@ def test_bad_capture_contents_exit_2(sphere, tmp_path, capsys):
     frame.unlink()
     assert run(bad, tmp_path / "o2") == 2
     assert "frame file missing" in capsys.readouterr().err
+
+
+def test_html_report(sphere, tmp_path):
+    """``report.html`` is written beside the summary: the error table from the summary and every
+    preview, linked by relative paths that exist."""
+    import re
+
+    out = tmp_path / "o"
+    assert main(["fit", str(sphere), "-o", str(out), "-q"]) == 0
+    page = (out / "report.html").read_text()
+    s = json.loads((out / "summary.json").read_text())
+    mean = s["cameras"]["cam00"]["errors"]["normal_f"]["mask"]["mean"]
+    assert f"<td>normal_f</td><td>angular</td><td>{mean:.3f}°</td>" in page
+    links = re.findall(r"(?:src|href)='([^']+)'", page)
+    assert any(x.endswith("preview/normal_f.png") for x in links)
+    assert links and all((out / x).is_file() for x in links)
+    assert not list(out.glob(".*.tmp"))

@@ -3,7 +3,7 @@
 Flow per camera: a small statistics pre-pass over a few evenly spaced row bands (Alg 1's global
 ``δ = mean(Λ)``, the foreground threshold), a plan of tiles (row bands, optionally split in columns),
 the tiles themselves (:func:`polarfield.fitting.tiles.run_tile`, in this process or on a Dask cluster),
-then the assembly of the tile files into EXR maps, PNG previews, ``summary.json`` and, when the capture
+then the assembly of the tile files into EXR maps, PNG previews, ``summary.json``, ``report.html`` and, when the capture
 has ``truth/``, an error report.
 
 Resumability: ``run.json`` records the capture id, the configuration, the pre-pass scalars and the tile
@@ -29,6 +29,7 @@ import numpy as np
 from polarfield.sdk.errors import InputError
 
 from .pipeline import FitConfig
+from .report_html import write_report
 from .tiles import run_tile, tile_path
 
 RUN_FILE = "run.json"
@@ -258,6 +259,7 @@ def run_fit(
         summary["cameras"][c] = cam_summary
     summary["wall_s"] = time.perf_counter() - t_start
     _atomic_json(out / SUMMARY_FILE, summary)
+    write_report(summary, out)
     return summary
 
 
