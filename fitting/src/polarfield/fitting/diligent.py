@@ -72,7 +72,7 @@ def evaluate_object(obj: dict, epsilon_fraction: float = EPSILON_FRACTION, itera
     import jax
     import jax.numpy as jnp
 
-    from .diffuse_normal import closed_form, fit_diffuse_normal
+    from .diffuse_normal import SHADOW_PASSES, closed_form, fit_diffuse_normal
     from .overexposure import remove_overexposure
     from .report import angular_error_deg
 
@@ -95,15 +95,16 @@ def evaluate_object(obj: dict, epsilon_fraction: float = EPSILON_FRACTION, itera
     from .visibility import ambient_level, visibility
 
     ndv = fit_diffuse_normal(g1, L, n_ls1, visible=visibility(g1, ambient_level(g1)))
+    nds = fit_diffuse_normal(g1, L, n_ls1, shadow_passes=SHADOW_PASSES)
 
     def st(nrm):
         e = angular_error_deg(np.asarray(nrm), gt)
         return {"mean": float(e.mean()), "median": float(np.median(e))}
 
     return {
-        "object": obj["name"], "pixels": int(p), "lights": int(n), "epsilon": eps, "delta": delta, "alg1_iterations": iterations,
+        "object": obj["name"], "pixels": int(p), "lights": int(n), "epsilon": eps, "delta": delta, "alg1_iterations": iterations, "shadow_passes": SHADOW_PASSES,
         "least_squares": st(n_ls), "active_set": st(nd0.normal), "alg1_least_squares": st(n_ls1), "alg1_active_set": st(nd.normal),
-        "alg1_active_set_visibility": st(ndv.normal),
+        "alg1_active_set_visibility": st(ndv.normal), "alg1_active_set_shadow_passes": st(nds.normal),
     }
 
 
@@ -138,7 +139,9 @@ def cmd_eval_diligent(args) -> int:
         results.append(r)
         b, a, v = r["least_squares"], r["alg1_active_set"], r["alg1_active_set_visibility"]
         print(f"{r['object']:10s} {r['pixels']:7d}  {b['mean']:7.2f} / {b['median']:5.2f}   {a['mean']:9.2f} / {a['median']:5.2f}   {v['mean']:7.2f} / {v['median']:5.2f}")
-        print(f"{'':10s} {'':7s}  (ablation: active set without Alg 1 {r['active_set']['mean']:.2f}, Alg 1 + LS {r['alg1_least_squares']['mean']:.2f})")
+        sp = r["alg1_active_set_shadow_passes"]
+        print(f"{'':10s} {'':7s}  (ablation: active set without Alg 1 {r['active_set']['mean']:.2f}, Alg 1 + LS {r['alg1_least_squares']['mean']:.2f}; "
+              f"+ {r['shadow_passes']} shadow passes [P] {sp['mean']:.2f} / {sp['median']:.2f})")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
     sys.stdout.flush()

@@ -42,7 +42,7 @@ VARIANTS = {
     "no preprocessing": ("paper", {"overexposure": False, "prefilter": False}),
     "ma2007": ("ma2007", {}),
     # [P] extension, not in the verdict: the paper's method with cast-shadow rejection (diffuse_normal.py)
-    "paper + shadow passes": ("paper", {"shadow_passes": 2}),
+    "paper + shadow passes": ("paper", {"shadow_passes": "default"}),  # diffuse_normal.SHADOW_PASSES
 }
 
 
@@ -56,12 +56,14 @@ def _score(summary: dict, method: str) -> dict:
 
 
 def ablation(captures, epsilon=None, log=None) -> dict:
+    from ..diffuse_normal import SHADOW_PASSES
     from ..fit import run_fit
 
     res = {}
     for cap in captures:
         res[str(cap)] = {}
         for name, (method, over) in VARIANTS.items():
+            over = {k: (SHADOW_PASSES if v == "default" else v) for k, v in over.items()}
             with tempfile.TemporaryDirectory() as out:
                 s = run_fit(cap, out, method=method, epsilon=epsilon, config_overrides=over, progress=False, previews=False, log=lambda *a: None)
             res[str(cap)][name] = _score(s, method)
