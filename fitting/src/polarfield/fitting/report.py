@@ -3,7 +3,8 @@
 Maps are written one at a time (memory: one map), as ``<out>/<camera>/<name>.exr`` through the SDK's
 EXR writer (float32, ZIP), with channel names X Y Z for vectors, R G B for colours, Y for scalars,
 X Y for pairs, and uint32 words ``V00…`` for bit-packed per-light visibility (bit k%32 of word k//32
-is light id k, as in ``truth/``). PNG previews go to ``<out>/<camera>/preview/``; normals are shown in the
+is light id k, as in ``truth/``). PNG previews go to ``<out>/<camera>/preview/``, the glTF material (:mod:`.material_gltf`) to
+``<out>/<camera>/material/``; normals are shown in the
 camera frame (x right, y up, z toward the viewer), mapped to ``(n + 1)/2``.
 
 Error report (on truth-mask pixels; ``valid`` also requires a result code of 0):
@@ -24,6 +25,8 @@ from .codes import Code
 VECTOR_MAPS = {"normal_init_d", "normal_init_s", "normal_d", "normal_s", "normal_s_eq13", "normal_f", "tangent"}
 NORMAL_MAPS = ("normal_init_d", "normal_init_s", "normal_d", "normal_s_eq13", "normal_s", "normal_f")
 RGB_MAPS = {"rho_d_init", "rho_d", "rho_inter_d", "rho_d_shadowfree"}
+#: Maps the glTF material is made of (material_gltf.py).
+MATERIAL_MAPS = ("rho_d", "normal_f", "sigma", "tangent")
 
 
 def channel_names(name: str, c: int) -> list[str]:
@@ -135,10 +138,13 @@ def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, pre
     valid = mask & (code == 0)
     errors: dict = {}
     written = []
+    material = {}  # the maps the glTF material needs (float32, paper method only)
     for name in maps_of(config.method):
         arr = code[..., None] if name == "code" else assemble(out, camera, tiles, name, h, w, n_lights)
         write_map(folder / f"{name}.exr", name, arr)
         written.append(f"{camera}/{name}.exr")
+        if name in MATERIAL_MAPS:
+            material[name] = np.asarray(arr, np.float32)
         if previews:
             preview(folder / "preview" / f"{name}.png", name, arr, cam.R, mask)
         if name in NORMAL_MAPS and "normal" in truth:
@@ -170,6 +176,11 @@ def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, pre
         elif name == "tau_d" and "occlusion" in truth:
             errors[name] = {"absolute": _stats(np.abs(arr[..., 0] - truth["occlusion"][..., 0])[mask & fg])}
         del arr
+    if set(material) == set(MATERIAL_MAPS):
+        from .material_gltf import write_material
+
+        written.append(str(write_material(folder, camera, material, cam.R, fg).relative_to(out)))
+    del material
     codes = {Code(b).name: int(np.count_nonzero(code & b)) for b in [int(c) for c in Code if c]}
     part = {"maps": written, "pixels": int(h * w), "foreground": int(fg.sum()), "valid": int((code == 0).sum()), "codes": codes}
     if truth:
