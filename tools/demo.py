@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/demo.py [--out demo-out] [--size 128] [--scene default]
 
-Runs ``polarfield sim render`` (the digital twin) and then ``polarfield fit`` through the CLI, so
+Runs ``polarfield sim render`` (the digital twin) and then ``polarfield fit --near-lights`` through the CLI, so
 the simulator and the fitting core stay independent packages, then prints the fit's summary.
 """
 
@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     run(cli + ["sim", "render", args.scene, "-o", str(capture), "--size", str(args.size), "--cameras", args.camera, "--overwrite"])
     t1 = time.perf_counter()
-    run(cli + ["fit", str(capture), "-o", str(maps), "--camera", args.camera, "--restart"])
+    run(cli + ["fit", str(capture), "-o", str(maps), "--camera", args.camera, "--restart", "--near-lights"])
     t2 = time.perf_counter()
 
     summary = json.loads((maps / "summary.json").read_text())
@@ -62,6 +62,9 @@ def print_report(summary: dict, camera: str) -> None:
         scale = 1.0 if unit else 100.0
         unit = unit or "%"
         print(f"{name + ' (' + group + ')':<28} {g['count']:>7} {g['mean'] * scale:>8.3f}{unit} {g['median'] * scale:>8.3f}{unit} {g['p95'] * scale:>8.3f}{unit}")
+    fused = errors.get("normal_f", {}).get("convex")
+    if fused:
+        print(f"fused normals (near-light pass): mean angular error {fused['mean']:.3f}° on {fused['count']} lit convex pixels")
     grad = errors.get("normal_init_d", {}).get("convex")
     if grad:
         verdict = "below" if grad["mean"] < 2.0 else "NOT below"

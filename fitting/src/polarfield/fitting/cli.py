@@ -35,6 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--paper-sigma-form", action="store_true", help="fit σ without the foreshortening cosine (the printed Eq 15)")
     p.add_argument("--shadow-passes", type=int, default=0, metavar="N",
                    help="cast-shadow rejection passes of the diffuse normal ([P], off by default; 2 on scenes with cast shadows)")
+    p.add_argument("--near-lights", action="store_true",
+                   help="second pass with each pixel's own light directions and irradiance, from the depth of the first pass's normals ([P], docs/fitting.md)")
     p.add_argument("--restart", action="store_true", help="discard a previous run in the output folder")
     p.add_argument("--no-previews", action="store_true", help="skip PNG previews")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -69,6 +71,8 @@ def cmd_fit(args) -> int:
         print(f"polarfield fit: --shadow-passes must be 0 or more, got {args.shadow_passes}", file=sys.stderr)
         return 2
     overrides["shadow_passes"] = args.shadow_passes
+    if args.near_lights:
+        overrides["near_lights"] = True
     log = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, file=sys.stderr, **k))
     summary = run_fit(args.capture, args.out, cameras=args.camera, tile=args.tile, workers=args.workers, scheduler=args.scheduler,
                       method=args.method, batch=args.batch, epsilon=args.epsilon, restart=args.restart, config_overrides=overrides,

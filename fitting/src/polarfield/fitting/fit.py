@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from polarfield.sdk.errors import InputError
 
+from .codes import Code
 from .pipeline import FitConfig
 from .report_html import write_report
 from .tiles import run_tile, tile_path
@@ -216,7 +217,8 @@ def run_fit(
         log(f"fit: resuming the run in {out}")
     else:
         if previous is not None:
-            shutil.rmtree(out / "tiles", ignore_errors=True)
+            for d in ("tiles", "tiles_near", "near"):
+                shutil.rmtree(out / d, ignore_errors=True)
         scalars = {}
         for c in cameras:
             scalars[c] = prepass(cap, c, pairs, config, epsilon)
@@ -255,12 +257,53 @@ def run_fit(
                                   "px_per_s": (sum(r["pixels"] for r in results) / t_fit) if t_fit > 0 and results else None}}
         from .report import assemble_and_report
 
-        cam_summary.update(assemble_and_report(cap, c, out, cfg, plan[c]["tiles"], len(pairs), previews=previews))
+        stage = "tiles"
+        if cfg.near_lights and method == "paper":
+            stage = "tiles_near"
+            points = _near_points(cap, c, out, plan[c]["tiles"], len(pairs), log)
+            jobs = [{**j, "points": str(points), "stage": stage} for j in
+                    [{"capture": capture_ref, "camera": c, "y0": t[0], "y1": t[1], "x0": t[2], "x1": t[3], "out_dir": str(out),
+                      "config": cfg.to_dict(), "scalars": kernel_scalars, "foreground_threshold": sc["foreground_threshold"], "batch": batch}
+                     for t in tiles if not tile_path(out, c, t[0], t[2], stage).is_file()]]
+            prog = Progress(len(jobs), sum((j["y1"] - j["y0"]) * (j["x1"] - j["x0"]) for j in jobs), f"fit {c} (near lights)", enabled=progress)
+            t0 = time.perf_counter()
+            _execute(jobs, workers, scheduler, prog)
+            cam_summary["timing"]["near_s"] = time.perf_counter() - t0
+            cam_summary["near_lights"] = True
+        cam_summary.update(assemble_and_report(cap, c, out, cfg, plan[c]["tiles"], len(pairs), previews=previews, stage=stage))
         summary["cameras"][c] = cam_summary
     summary["wall_s"] = time.perf_counter() - t_start
     _atomic_json(out / SUMMARY_FILE, summary)
     write_report(summary, out)
     return summary
+
+
+def _near_points(cap, camera: str, out: Path, tiles, n_lights: int, log) -> Path:
+    """The near-light pass's world points of `camera` (near_light.py), from the first pass's fused
+    normals: ``OUT/near/<camera>_points.npy`` (written once, atomically; a resumed run reuses it)."""
+    from .near_light import integrate_depth, surface_points
+    from .report import assemble
+
+    path = out / "near" / f"{camera}_points.npy"
+    if path.is_file():
+        return path
+    cam = cap.camera(camera)
+    h, w = cam.height, cam.width
+    code = assemble(out, camera, tiles, "code", h, w, n_lights)[..., 0]
+    normal = assemble(out, camera, tiles, "normal_f", h, w, n_lights).astype(np.float64)
+    fg = ((code & int(Code.BACKGROUND)) == 0) & (np.linalg.norm(normal, axis=-1) > 0.5)
+    pts = np.zeros((h, w, 3), np.float32)
+    if fg.any():
+        depth = integrate_depth(normal, fg, cam)
+        pts[fg] = surface_points(depth, cam)[fg]
+        d = depth[fg]
+        log(f"fit {camera}: near-light pass: depth from the fused normals, {d.min():.3f}–{d.max():.3f} m along the optical axis "
+            f"(stage centre {float(cam.t[2]):.3f} m)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.npy")
+    np.save(tmp, pts)
+    os.replace(tmp, path)
+    return path
 
 
 def _execute(jobs, workers: int, scheduler: str | None, prog: Progress) -> list[dict]:

@@ -62,12 +62,14 @@ def lobe_neighbourhoods(directions: Float[Array, "N 3"], m: int) -> Int[Array, "
     return jnp.asarray(np.argsort(-(d @ d.T), axis=1, kind="stable")[:, :m], jnp.int32)
 
 
-def lights_near_mirror(directions, omega_o, normal, m: int) -> Int[Array, "m P"]:
+def lights_near_mirror(directions, omega_o, normal, m: int, table=None) -> Int[Array, "m P"]:
     """Per pixel, the `m` lights nearest the rig light closest to the mirror direction
-    ``r = 2(n·ω_o)n − ω_o`` of `normal`: ``(m, P)`` indices into `directions`."""
+    ``r = 2(n·ω_o)n − ω_o`` of `normal`: ``(m, P)`` indices into `directions`. `table`: a
+    precomputed :func:`lobe_neighbourhoods` (for per-pixel directions, from the stage centre's)."""
     r = 2 * jnp.sum(normal * omega_o, -1, keepdims=True) * normal - omega_o
     nearest = jnp.argmax(directions @ r.T, axis=0)
-    return lobe_neighbourhoods(directions, m)[nearest].T
+    table = lobe_neighbourhoods(directions, m) if table is None else table[:, :m]
+    return table[nearest].T
 
 
 class LobeNormal(NamedTuple):
@@ -79,14 +81,14 @@ class LobeNormal(NamedTuple):
 
 
 def problem(signal, directions, omega_o, normal_init, reference_axis, form: str = "paper", ward_cos: bool = True,
-            lights: int = LOBE_LIGHTS):
+            lights: int = LOBE_LIGHTS, table=None):
     """The least-squares problem of the joint fit: ``(evaluate, cost, update, has)`` for :func:`lm_k`,
     with state ``(n (P,3), q = log σ (P,2))``; the lit set is fixed from `normal_init`, on the
     `lights` lights nearest its mirror direction (0: all)."""
     dt = signal.dtype
     L = directions.astype(dt)
     if 0 < lights < L.shape[0]:
-        idx = lights_near_mirror(L, omega_o, normal_init, lights)
+        idx = lights_near_mirror(L, omega_o, normal_init, lights, table)
         comp = [L[:, c][idx] for c in range(3)]  # (m, P) each
         signal = jnp.take_along_axis(signal, idx, axis=0)
     else:
@@ -197,11 +199,12 @@ def fit_lobe_and_normal(
     form: str = "paper",
     ward_cos: bool = True,
     lights: int = LOBE_LIGHTS,
+    table=None,
 ) -> LobeNormal:
     """Jointly refine ``n_s`` and σ; see the module docstring. Inputs as in :func:`fit_sigma`;
     `sigma_init` ``None`` starts from the best isotropic width of :data:`INIT_GRID` at `normal_init`
     (A24), evaluated on the same light subset."""
-    evaluate, cost, update, has = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights)
+    evaluate, cost, update, has = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights, table)
     lo, hi = float(np.log(SIGMA_MIN)), float(np.log(SIGMA_MAX))
     if sigma_init is None:
         dt = signal.dtype

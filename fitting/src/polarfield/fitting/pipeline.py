@@ -74,6 +74,8 @@ class FitConfig:
     tau_min: float = shadow_removal.TAU_MIN
     zeta_percentile: float = visibility.ZETA_PERCENTILE
     literal_anisotropy: bool = False
+    #: Refit with per-pixel light directions from a first pass's depth ([P], near_light.py).
+    near_lights: bool = False
     #: Cast-shadow rejection passes of the diffuse normal ([P], diffuse_normal.py; 0 = Eq 12 as printed).
     shadow_passes: int = 0
     shadow_fraction: float = diffuse_normal.SHADOW_FRACTION
@@ -91,6 +93,9 @@ class Rig:
     solid_angles: object  # (N,) A_k
     reference_axis: object  # (3,) camera x axis in world coordinates (tangent rule)
     kappa: float = 1.0
+    #: (N, 3) LED positions (metres) of each sequence, for the near-light pass (near_light.py)
+    positions_d: object = None
+    positions_s: object = None
 
 
 #: Maps returned by :func:`fit_batch` for each method, with their channel counts.
@@ -121,6 +126,7 @@ def fit_batch(
     scalars: dict,
     config: FitConfig = FitConfig(),
     dark=None,
+    points=None,
 ) -> dict:
     """Run the method on one batch; see the module docstring.
 
@@ -134,10 +140,51 @@ def fit_batch(
     - `dark`: optional ``(P,)`` gray dark-frame level; ζ is then ``c_d·dark`` for the diffuse sequence
       and ``c_s·dark`` for the specular one (method.md §4.2) instead of the low percentile.
 
+    - `points`: optional ``(P, 3)`` world points of the pixels (near-light pass, near_light.py): each
+      pixel then gets its own light directions from `rig.positions_d/_s` and its samples are scaled
+      to the stage centre's irradiance; without it the lights are distant (the method as printed).
+
     **Returns:** dict name → ``(P, c)`` arrays (see :data:`MAPS_PAPER`); ``code`` is int32.
     """
-    return _fit_batch_jit(cross, parallel, omega_o, foreground, rig.dirs_d, rig.dirs_s, rig.solid_angles,
-                          rig.reference_axis, jnp.asarray(rig.kappa, cross.dtype), scalars, config, dark)
+    kappa = jnp.asarray(rig.kappa, cross.dtype)
+    if points is None:
+        return _fit_batch_jit(cross, parallel, omega_o, foreground, rig.dirs_d, rig.dirs_s, rig.solid_angles,
+                              rig.reference_axis, kappa, scalars, config, dark)
+    if rig.positions_d is None or rig.positions_s is None:
+        raise ValueError("fit_batch: points need the rig's LED positions (Rig.positions_d, Rig.positions_s)")
+    return _fit_batch_near_jit(cross, parallel, omega_o, foreground, rig.positions_d, rig.positions_s, rig.solid_angles,
+                               rig.reference_axis, kappa, scalars, config, dark, points)
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _fit_batch_near_jit(cross, parallel, omega_o, foreground, pos_d, pos_s, solid_angles, ref_axis, kappa, scalars, config, dark, points):
+    """:func:`fit_batch` with per-pixel light directions: the body is vmapped over pixels (one pixel
+    per instance), the joint fit's light-neighbour table comes from the stage centre's directions."""
+    from .near_light import local_lights
+
+    dt = cross.dtype
+    pos_d, pos_s, points = pos_d.astype(dt), pos_s.astype(dt), points.astype(dt)
+    dirs_d, gain_d = local_lights(pos_d, points)
+    dirs_s, gain_s = local_lights(pos_s, points)
+    cross = cross * gain_d.T[:, :, None]
+    parallel = parallel * gain_s.T[:, :, None]
+    centre_s = pos_s / jnp.linalg.norm(pos_s, axis=-1, keepdims=True)
+    table = lobe_normal.lobe_neighbourhoods(centre_s, min(config.lobe_lights or 1, centre_s.shape[0]))
+    p = cross.shape[1]
+
+    # The quadrature weights seen from the point: a light at distance |p − X| instead of |p|
+    # subtends |p|²/|p − X|² times its solid angle from the centre.
+    local_a = solid_angles.astype(dt)[None, :] / gain_d
+
+    def one(cr, pa, wo, fg, dd, ds, aa, dk):
+        res = _fit_body(cr[:, None], pa[:, None], wo[None], fg[None], dd, ds, aa, ref_axis, kappa, scalars, config,
+                        None if dk is None else dk[None], lobe_table=table)
+        return {k: v[0] for k, v in res.items()}
+
+    dk = jnp.zeros((p,), dt) if dark is None else dark
+    out = jax.vmap(lambda *a: one(*a[:-1], None if dark is None else a[-1]), in_axes=(1, 1, 0, 0, 0, 0, 0, 0))(
+        cross, parallel, omega_o, foreground, dirs_d, dirs_s, local_a, dk)
+    return out
 
 
 #: Pixels per sub-batch inside one jitted :func:`fit_batch` call. The body runs over sub-batches of
@@ -176,7 +223,8 @@ def _correlation(model, signal, valid):
     return jnp.where(den > 0, jnp.sum(m * i, 0) / jnp.where(den > 0, den, 1), 0)
 
 
-def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None):
+def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None,
+              lobe_table=None):
     dt = cross.dtype
     dirs_d = dirs_d.astype(dt)
     dirs_s = dirs_s.astype(dt)
@@ -227,7 +275,7 @@ def _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles
             # Eq 15 solved jointly with n_s, from the isotropic-grid start, on the lights around the
             # specular peak (lobe_normal.py); the full-set lobe geometry is built once, after it.
             jn = lobe_normal.fit_lobe_and_normal(gray_s, dirs_s, omega_o, ns.normal, None, ref_axis, config.joint_iterations,
-                                                 config.lobe_form, config.sigma_ward_cos, config.lobe_lights)
+                                                 config.lobe_form, config.sigma_ward_cos, config.lobe_lights, lobe_table)
             n_s, sigma, c_s, lobe_code = jn.normal, jn.sigma, jn.correlation, jn.code
             t, b = ward.tangent_frame(n_s, ref_axis.astype(dt))
             geom = ward.lobe_geometry(dirs_s, omega_o, n_s, t, b, config.lobe_form, config.sigma_ward_cos)

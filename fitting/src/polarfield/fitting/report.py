@@ -37,12 +37,14 @@ def channel_names(name: str, c: int) -> list[str]:
     return {1: ["Y"], 2: ["X", "Y"], 3: ["R", "G", "B"]}.get(c, [f"C{i:02d}" for i in range(c)])
 
 
-def assemble(out: Path, camera: str, tiles, name: str, height: int, width: int, n_lights: int) -> np.ndarray:
-    """One map from the tile files: (H, W, C) float32, int32 for ``code``, bool (H, W, N) for
-    visibility."""
+def assemble(out: Path, camera: str, tiles, name: str, height: int, width: int, n_lights: int, stage: str = "tiles") -> np.ndarray:
+    """One map from the tile files (of `stage`, see :func:`~polarfield.fitting.tiles.tile_path`):
+    (H, W, C) float32, int32 for ``code``, bool (H, W, N) for visibility."""
+    from .tiles import tile_path
+
     arr = None
     for y0, y1, x0, x1 in tiles:
-        with np.load(Path(out) / "tiles" / camera / f"{y0:05d}_{x0:05d}.npz") as z:
+        with np.load(tile_path(out, camera, y0, x0, stage)) as z:
             v = z[name]
         rows, cols = y1 - y0, x1 - x0
         v = v.reshape(rows, cols, -1)  # visibility stays bit-packed (uint8, little bit order)
@@ -118,7 +120,7 @@ def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(s, c))
 
 
-def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, previews: bool = True) -> dict:
+def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, previews: bool = True, stage: str = "tiles") -> dict:
     """Write every map of `camera` and compare with its truth maps; returns the summary part."""
     from .pipeline import maps_of
 
@@ -132,7 +134,7 @@ def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, pre
     for t in ("mask", "normal", "rho_d", "rho_s", "sigma", "occlusion"):
         if t in truth_names:
             truth[t] = cap.read_truth(camera, t)
-    code = assemble(out, camera, tiles, "code", h, w, n_lights)[..., 0]
+    code = assemble(out, camera, tiles, "code", h, w, n_lights, stage)[..., 0]
     fg = (code & int(Code.BACKGROUND)) == 0
     mask = truth["mask"][..., 0] > 0.5 if "mask" in truth else fg
     valid = mask & (code == 0)
@@ -140,7 +142,7 @@ def assemble_and_report(cap, camera: str, out, config, tiles, n_lights: int, pre
     written = []
     material = {}  # the maps the glTF material needs (float32, paper method only)
     for name in maps_of(config.method):
-        arr = code[..., None] if name == "code" else assemble(out, camera, tiles, name, h, w, n_lights)
+        arr = code[..., None] if name == "code" else assemble(out, camera, tiles, name, h, w, n_lights, stage)
         write_map(folder / f"{name}.exr", name, arr)
         written.append(f"{camera}/{name}.exr")
         if name in MATERIAL_MAPS:

@@ -34,8 +34,10 @@ def _open_capture(path: str):
     return Capture.open(path, check_files=False)
 
 
-def tile_path(out_dir, camera: str, y0: int, x0: int) -> Path:
-    return Path(out_dir) / "tiles" / camera / f"{y0:05d}_{x0:05d}.npz"
+def tile_path(out_dir, camera: str, y0: int, x0: int, stage: str = "tiles") -> Path:
+    """Where a tile's result lives: ``OUT/<stage>/<camera>/<y0>_<x0>.npz`` (``tiles`` for the fit,
+    ``tiles_near`` for the near-light pass)."""
+    return Path(out_dir) / stage / camera / f"{y0:05d}_{x0:05d}.npz"
 
 
 def rig_arrays(cap, camera: str, pairs) -> Rig:
@@ -48,6 +50,8 @@ def rig_arrays(cap, camera: str, pairs) -> Rig:
         solid_angles=np.asarray(st.solid_angles)[pairs.lights],
         reference_axis=np.asarray(cam.R[0], float),
         kappa=float(cap.calibration.kappa),
+        positions_d=np.asarray(st.channel_positions("cross"))[pairs.lights],
+        positions_s=np.asarray(st.channel_positions("parallel"))[pairs.lights],
     )
 
 
@@ -55,7 +59,8 @@ def run_tile(job: dict) -> dict:
     """Fit one tile and store it; returns ``{"tile", "pixels", "foreground", "seconds", "read_s"}``.
 
     `job` keys: ``capture, camera, y0, y1, x0, x1, out_dir, config (dict), scalars (dict),
-    foreground_threshold, batch``.
+    foreground_threshold, batch``; for the near-light pass also ``points`` (a ``.npy`` of world points
+    ``(H, W, 3)``, near_light.py) and ``stage = "tiles_near"``.
     """
     import jax.numpy as jnp
 
@@ -97,7 +102,12 @@ def run_tile(job: dict) -> dict:
     energy = config.c_d * cross.mean(-1).sum(0)
     fg = np.flatnonzero(energy > job["foreground_threshold"])
     rig = rig_arrays(cap, job["camera"], pairs)
-    rig_j = Rig(*(jnp.asarray(np.asarray(a, np.float32)) for a in (rig.dirs_d, rig.dirs_s, rig.solid_angles, rig.reference_axis)), kappa=rig.kappa)
+    f32 = lambda a: jnp.asarray(np.asarray(a, np.float32))  # noqa: E731
+    rig_j = Rig(f32(rig.dirs_d), f32(rig.dirs_s), f32(rig.solid_angles), f32(rig.reference_axis), kappa=rig.kappa,
+                positions_d=f32(rig.positions_d), positions_s=f32(rig.positions_s))
+    points = None
+    if job.get("points"):
+        points = np.asarray(np.load(job["points"], mmap_mode="r")[y0:y1, x0:x1], np.float32).reshape(p, 3)
     scalars = {k: jnp.asarray(np.float32(v)) for k, v in job["scalars"].items()}
     spec = maps_of(config.method)
     out = {}
@@ -117,7 +127,8 @@ def run_tile(job: dict) -> dict:
         live = np.zeros(batch, bool)
         live[:k] = True
         res = fit_batch(jnp.asarray(cross[:, pad]), jnp.asarray(par[:, pad]), jnp.asarray(omega_o[pad], dtype=jnp.float32),
-                        jnp.asarray(live), rig_j, scalars, config, None if dark is None else jnp.asarray(dark[pad]))
+                        jnp.asarray(live), rig_j, scalars, config, None if dark is None else jnp.asarray(dark[pad]),
+                        None if points is None else jnp.asarray(points[pad]))
         for name, v in res.items():
             v = np.asarray(v)[:k]
             if name == "code":
@@ -134,7 +145,7 @@ def run_tile(job: dict) -> dict:
             packed[name] = np.packbits(by_id, axis=-1, bitorder="little")
         else:
             packed[name] = v
-    dest = tile_path(job["out_dir"], job["camera"], y0, x0)
+    dest = tile_path(job["out_dir"], job["camera"], y0, x0, job.get("stage", "tiles"))
     dest.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tile.", suffix=".npz", dir=dest.parent)
     os.close(fd)

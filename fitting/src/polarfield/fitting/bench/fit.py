@@ -98,6 +98,17 @@ def step_rates(p: int) -> dict:
         # constant-fold the light-neighbour table (seconds of compile time, and not the real program).
         e2e[name] = _rate(lambda c, pa, wo, f, dd, ds, sa, ra: fit_batch(c, pa, wo, f, Rig(dd, ds, sa, ra, 1.0), sc, cfg),
                           (b.cross, b.parallel, b.omega_o, fg, b.dirs_d, b.dirs_s, b.solid_angles, b.reference_axis), p)
+    # The near-light pass (near_light.py): every pixel with its own light directions, on points of a
+    # 0.12 m sphere at the stage centre (the synthetic pixels' normals).
+    from polarfield.sdk.stage import lightstage_x
+
+    st = lightstage_x()
+    pos_d = jnp.asarray(st.channel_positions("cross"), jnp.float32)
+    pos_s = jnp.asarray(st.channel_positions("parallel"), jnp.float32)
+    pts = jnp.asarray(0.12 * b.normal, jnp.float32)
+    e2e["paper, near-light pass (per-pixel directions)"] = _rate(
+        lambda c, pa, wo, f, dd, ds, sa, ra, qd, qs, x: fit_batch(c, pa, wo, f, Rig(dd, ds, sa, ra, 1.0, qd, qs), sc, FitConfig(), points=x),
+        (b.cross, b.parallel, b.omega_o, fg, b.dirs_d, b.dirs_s, b.solid_angles, b.reference_axis, pos_d, pos_s, pts), p)
     return {"steps": r, "end_to_end": e2e}
 
 
@@ -175,6 +186,7 @@ def run(pixels=4096, ref_pixels=None, memory=True, memory_size=2048, exr=True, s
     lit = sr["end_to_end"]["paper, literal (no joint refinement)"]
     pr(f"  ours (paper, literal: Eq 13 + Eq 15, no joint refinement) {lit:>12,.0f}")
     pr(f"  ours (ma2007 baseline)     {sr['end_to_end']['ma2007']:>12,.0f}")
+    pr(f"  ours (paper, near-light pass: per-pixel light directions) {sr['end_to_end']['paper, near-light pass (per-pixel directions)']:>12,.0f}")
     for k, v in e2e_ref.items():
         pr(f"  {k:26s} {v:>12,.0f}   (ours: {ours / v:.1f}x with the joint refinement, {lit / v:.1f}x literal)")
     # The solver stage alone: the five sub-problems, where the configurations differ.
