@@ -157,3 +157,39 @@ def test_html_report(sphere, tmp_path):
     assert any(x.endswith("preview/normal_f.png") for x in links)
     assert links and all((out / x).is_file() for x in links)
     assert not list(out.glob(".*.tmp"))
+
+
+@pytest.mark.slow
+def test_near_light_pass_kill_9_then_rerun_gives_identical_maps(sphere, tmp_path):
+    """The near-light pass resumes like the first: killed during its tiles, or with its points file
+    gone, a rerun gives the maps of an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    ref = tmp_path / "ref"
+    assert run(sphere, ref, "--tile", "4", "--near-lights") == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "polarfield.sdk.cli", "fit", str(sphere), "-o", str(out), "--tile", "4", "-q",
+                             "--no-previews", "--near-lights"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((out / "tiles_near" / "cam00").glob("*.npz")):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert (out / "near" / "cam00_points.npy").is_file()
+    assert run(sphere, out, "--tile", "4", "--near-lights") == 0
+    again = tmp_path / "again"
+    assert run(sphere, again, "--tile", "4", "--near-lights") == 0
+    (again / "near" / "cam00_points.npy").unlink()
+    for t in (again / "tiles_near" / "cam00").glob("*.npz"):
+        t.unlink()
+    assert run(sphere, again, "--tile", "4", "--near-lights") == 0
+    a = _maps(ref)
+    for other in (_maps(out), _maps(again)):
+        assert a.keys() == other.keys()
+        for name in a:
+            for ch in a[name]:
+                np.testing.assert_array_equal(a[name][ch], other[name][ch], err_msg=name)
