@@ -68,3 +68,16 @@ def test_near_light_pass_on_the_point_lit_sphere(tmp_path):
     assert near["sigma"]["relative"]["mean"] <= 0.10
     assert near["tau_d"]["absolute"]["mean"] < 0.02
     assert (tmp_path / "near" / "near" / "cam00_points.npy").is_file()
+
+
+def test_depth_on_an_island_without_anchor_pixels_stays_finite():
+    """A speck of foreground far from any usable ring (here: a 2×2 patch of normals facing the
+    camera) still gets a finite depth, near the contour's."""
+    cam, mask, X, normal = sphere_view()
+    speck = np.zeros_like(mask)
+    speck[2:4, 2:4] = True
+    n = normal.copy()
+    n[speck] = -cam.R[2]  # facing the camera: no ring pixels on the speck
+    depth = integrate_depth(n, mask | speck, cam)
+    assert np.all(np.isfinite(depth[mask | speck]))
+    assert abs(np.nanmean(depth[speck]) - cam.t[2]) < 0.05

@@ -33,6 +33,8 @@ MAX_SLOPE = 5.0
 WEIGHT_POWER = 0.0
 #: View angles (degrees) of the normals of the pixels that anchor the depth to the contour.
 ANCHOR_DEGREES = (40.0, 80.0)
+#: Weight of the pull of every pixel to the contour's depth (regularity only).
+REGULARIZATION = 1e-4
 #: Weight of the silhouette anchor equations relative to a gradient equation.
 ANCHOR_WEIGHT = 0.05
 
@@ -106,6 +108,15 @@ def integrate_depth(normal, mask, cam, max_slope: float = None, weight_power: fl
     vals.append(np.full(edge.size, ANCHOR_WEIGHT))
     rhs.append(ANCHOR_WEIGHT * np.log(z_contour - relief))
     eq += edge.size
+    # A faint pull of every pixel to the contour's depth keeps the system regular where a patch of
+    # foreground has no anchor pixels of its own (a small island, a hole's rim).
+    allpix = np.arange(int(mask.sum()))
+    e = eq + allpix
+    rows.append(e)
+    cols.append(allpix)
+    vals.append(np.full(allpix.size, REGULARIZATION))
+    rhs.append(np.full(allpix.size, REGULARIZATION * np.log(z_contour)))
+    eq += allpix.size
     n = int(mask.sum())
     A = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(eq, n)).tocsr()
     b = np.concatenate(rhs)
