@@ -96,6 +96,9 @@ class Rig:
     #: (N, 3) LED positions (metres) of each sequence, for the near-light pass (near_light.py)
     positions_d: object = None
     positions_s: object = None
+    #: (N, m ≥ lobe_lights) light-neighbour table of `dirs_s` (lobe_normal.lobe_neighbourhoods), built
+    #: once per tile by the caller; None: built once per fit_batch call
+    lobe_table: object = None
 
 
 #: Maps returned by :func:`fit_batch` for each method, with their channel counts.
@@ -149,7 +152,7 @@ def fit_batch(
     kappa = jnp.asarray(rig.kappa, cross.dtype)
     if points is None:
         return _fit_batch_jit(cross, parallel, omega_o, foreground, rig.dirs_d, rig.dirs_s, rig.solid_angles,
-                              rig.reference_axis, kappa, scalars, config, dark)
+                              rig.reference_axis, kappa, scalars, config, dark, rig.lobe_table)
     if rig.positions_d is None or rig.positions_s is None:
         raise ValueError("fit_batch: points need the rig's LED positions (Rig.positions_d, Rig.positions_s)")
     return _fit_batch_near_jit(cross, parallel, omega_o, foreground, rig.positions_d, rig.positions_s, rig.solid_angles,
@@ -207,11 +210,16 @@ NEAR_CHUNK = int(os.environ.get("POLARFIELD_FIT_NEAR_CHUNK", "1024"))
 
 
 @partial(jax.jit, static_argnames=("config",))
-def _fit_batch_jit(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None):
+def _fit_batch_jit(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None,
+                   lobe_table=None):
     p = cross.shape[1]
     c = CHUNK
+    if lobe_table is None and config.method == "paper" and config.specular_refine == "joint" and 0 < config.lobe_lights < dirs_s.shape[0]:
+        # once per call, not once per sub-batch (a traced top-k of N×N costs ≈ 3.5 ms on this machine)
+        lobe_table = lobe_normal.lobe_neighbourhoods(dirs_s.astype(cross.dtype), config.lobe_lights)
     if c <= 0 or p <= c or p % c:
-        return _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark)
+        return _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark,
+                         lobe_table)
     k = p // c
     n_l = cross.shape[0]
     split_np = lambda x: x.reshape((n_l, k, c) + x.shape[2:]).swapaxes(0, 1)  # noqa: E731
@@ -220,7 +228,7 @@ def _fit_batch_jit(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_a
 
     def one(a):
         cr, pa, wo, fg, dk = a
-        return _fit_body(cr, pa, wo, fg, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dk)
+        return _fit_body(cr, pa, wo, fg, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dk, lobe_table)
 
     out = jax.lax.map(one, xs)
     return {name: v.reshape((p,) + v.shape[2:]) for name, v in out.items()}

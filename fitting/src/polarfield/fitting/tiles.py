@@ -103,8 +103,12 @@ def run_tile(job: dict) -> dict:
     fg = np.flatnonzero(energy > job["foreground_threshold"])
     rig = rig_arrays(cap, job["camera"], pairs)
     f32 = lambda a: jnp.asarray(np.asarray(a, np.float32))  # noqa: E731
+    from .lobe_normal import lobe_neighbourhoods
+
+    m = min(max(config.lobe_lights, 1), n)
     rig_j = Rig(f32(rig.dirs_d), f32(rig.dirs_s), f32(rig.solid_angles), f32(rig.reference_axis), kappa=rig.kappa,
-                positions_d=f32(rig.positions_d), positions_s=f32(rig.positions_s))
+                positions_d=f32(rig.positions_d), positions_s=f32(rig.positions_s),
+                lobe_table=lobe_neighbourhoods(np.asarray(rig.dirs_s, np.float32), m))
     points = None
     if job.get("points"):
         points = np.asarray(np.load(job["points"], mmap_mode="r")[y0:y1, x0:x1], np.float32).reshape(p, 3)
