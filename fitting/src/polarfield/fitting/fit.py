@@ -238,17 +238,22 @@ def run_fit(
                     raise FitInputError(f"Alg 1 needs delta < epsilon; got delta_{s}={sc[f'delta_{s}']:.4g} >= epsilon {sc[f'epsilon_{s}']:.4g}; pass a larger --epsilon")
         kernel_scalars = {k: float(sc[k] if sc[k] is not None else 1.0) for k in ("epsilon_d", "epsilon_s", "delta_d", "delta_s")}
         tiles = plan[c]["tiles"]
-        pending = [t for t in tiles if not tile_path(out, c, t[0], t[2]).is_file()]
-        jobs = [{"capture": capture_ref, "camera": c, "y0": t[0], "y1": t[1], "x0": t[2], "x1": t[3], "out_dir": str(out),
-                 "config": cfg.to_dict(), "scalars": kernel_scalars, "foreground_threshold": sc["foreground_threshold"], "batch": batch}
-                for t in pending]
-        if len(pending) < len(tiles):
-            log(f"fit {c}: {len(tiles) - len(pending)} of {len(tiles)} tiles already done, skipping them")
+
+        def run_stage(stage: str, label: str, **extra) -> tuple[list, list, float]:
+            """Run the tiles of `stage` not stored yet; returns (jobs, results, seconds)."""
+            pending = [t for t in tiles if not tile_path(out, c, t[0], t[2], stage).is_file()]
+            jobs = [{"capture": capture_ref, "camera": c, "y0": t[0], "y1": t[1], "x0": t[2], "x1": t[3], "out_dir": str(out),
+                     "config": cfg.to_dict(), "scalars": kernel_scalars, "foreground_threshold": sc["foreground_threshold"],
+                     "batch": batch, "stage": stage, **extra} for t in pending]
+            if len(pending) < len(tiles):
+                log(f"{label}: {len(tiles) - len(pending)} of {len(tiles)} tiles already done, skipping them")
+            prog = Progress(len(jobs), sum((j["y1"] - j["y0"]) * (j["x1"] - j["x0"]) for j in jobs), label, enabled=progress)
+            t0 = time.perf_counter()
+            results = _execute(jobs, workers, scheduler, prog)
+            return jobs, results, time.perf_counter() - t0
+
         cam = cap.camera(c)
-        prog = Progress(len(jobs), sum((j["y1"] - j["y0"]) * (j["x1"] - j["x0"]) for j in jobs), f"fit {c}", enabled=progress)
-        t0 = time.perf_counter()
-        results = _execute(jobs, workers, scheduler, prog)
-        t_fit = time.perf_counter() - t0
+        jobs, results, t_fit = run_stage("tiles", f"fit {c}")
         fg = sum(r["foreground"] for r in results)
         read_s = sum(r["read_s"] for r in results)
         cam_summary = {"width": cam.width, "height": cam.height, "tiles": len(tiles), "tiles_run": len(jobs), "scalars": sc,
@@ -260,17 +265,10 @@ def run_fit(
         stage = "tiles"
         if cfg.near_lights and method == "paper":
             stage = "tiles_near"
-            points = _near_points(cap, c, out, plan[c]["tiles"], len(pairs), log)
-            jobs = [{**j, "points": str(points), "stage": stage} for j in
-                    [{"capture": capture_ref, "camera": c, "y0": t[0], "y1": t[1], "x0": t[2], "x1": t[3], "out_dir": str(out),
-                      "config": cfg.to_dict(), "scalars": kernel_scalars, "foreground_threshold": sc["foreground_threshold"], "batch": batch}
-                     for t in tiles if not tile_path(out, c, t[0], t[2], stage).is_file()]]
-            prog = Progress(len(jobs), sum((j["y1"] - j["y0"]) * (j["x1"] - j["x0"]) for j in jobs), f"fit {c} (near lights)", enabled=progress)
-            t0 = time.perf_counter()
-            _execute(jobs, workers, scheduler, prog)
-            cam_summary["timing"]["near_s"] = time.perf_counter() - t0
+            points = _near_points(cap, c, out, tiles, len(pairs), log)
+            cam_summary["timing"]["near_s"] = run_stage(stage, f"fit {c} (near lights)", points=str(points))[2]
             cam_summary["near_lights"] = True
-        cam_summary.update(assemble_and_report(cap, c, out, cfg, plan[c]["tiles"], len(pairs), previews=previews, stage=stage))
+        cam_summary.update(assemble_and_report(cap, c, out, cfg, tiles, len(pairs), previews=previews, stage=stage))
         summary["cameras"][c] = cam_summary
     summary["wall_s"] = time.perf_counter() - t_start
     _atomic_json(out / SUMMARY_FILE, summary)

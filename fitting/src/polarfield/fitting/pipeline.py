@@ -155,12 +155,35 @@ def fit_batch(
                               rig.reference_axis, kappa, scalars, config, dark, rig.lobe_table)
     if rig.positions_d is None or rig.positions_s is None:
         raise ValueError("fit_batch: points need the rig's LED positions (Rig.positions_d, Rig.positions_s)")
-    return _fit_batch_near_jit(cross, parallel, omega_o, foreground, rig.positions_d, rig.positions_s, rig.solid_angles,
-                               rig.reference_axis, kappa, scalars, config, dark, points)
+    return _fit_batch_near_jit(cross, parallel, omega_o, foreground, rig.dirs_s, rig.positions_d, rig.positions_s, rig.solid_angles,
+                               rig.reference_axis, kappa, scalars, config, dark, points, rig.lobe_table)
+
+
+def lobe_table(dirs_s, config: FitConfig):
+    """The joint fit's light-neighbour table for `dirs_s` (:func:`lobe_normal.lobe_neighbourhoods`),
+    or None where `config` does not use one. Numpy when `dirs_s` is concrete (build it once per
+    tile and pass it in :class:`Rig`), ``lax.top_k`` when traced (≈ 3.5 ms per N = 346 table here)."""
+    if config.method == "paper" and config.specular_refine == "joint" and 0 < config.lobe_lights < dirs_s.shape[0]:
+        return lobe_normal.lobe_neighbourhoods(dirs_s, config.lobe_lights)
+    return None
+
+
+def _in_chunks(body, light_major, pixel_major, p: int, chunk: int):
+    """``body(*light_major, *pixel_major)`` over sub-batches of `chunk` pixels with ``lax.map`` (one
+    call when `chunk` does not divide `p`); `light_major` are ``(N, P, …)``, `pixel_major` ``(P, …)``
+    or None. Each pixel is independent, so the result is the per-pixel one."""
+    if chunk <= 0 or p <= chunk or p % chunk:
+        return body(*light_major, *pixel_major)
+    k = p // chunk
+    xs = tuple(x.reshape((x.shape[0], k, chunk) + x.shape[2:]).swapaxes(0, 1) for x in light_major)
+    xs += tuple(None if x is None else x.reshape((k, chunk) + x.shape[1:]) for x in pixel_major)
+    out = jax.lax.map(lambda a: body(*a), xs)
+    return {name: v.reshape((p,) + v.shape[2:]) for name, v in out.items()}
 
 
 @partial(jax.jit, static_argnames=("config",))
-def _fit_batch_near_jit(cross, parallel, omega_o, foreground, pos_d, pos_s, solid_angles, ref_axis, kappa, scalars, config, dark, points):
+def _fit_batch_near_jit(cross, parallel, omega_o, foreground, dirs_s, pos_d, pos_s, solid_angles, ref_axis, kappa, scalars, config,
+                        dark, points, table=None):
     """:func:`fit_batch` with per-pixel light directions: the body is vmapped over pixels (one pixel
     per instance), the joint fit's light-neighbour table comes from the stage centre's directions."""
     from .near_light import local_lights
@@ -168,13 +191,10 @@ def _fit_batch_near_jit(cross, parallel, omega_o, foreground, pos_d, pos_s, soli
     dt = cross.dtype
     pos_d, pos_s, points = pos_d.astype(dt), pos_s.astype(dt), points.astype(dt)
     dirs_d, gain_d = local_lights(pos_d, points)
-    dirs_s, gain_s = local_lights(pos_s, points)
+    dirs_px, gain_s = local_lights(pos_s, points)
     cross = cross * gain_d.T[:, :, None]
     parallel = parallel * gain_s.T[:, :, None]
-    centre_s = pos_s / jnp.linalg.norm(pos_s, axis=-1, keepdims=True)
-    table = lobe_normal.lobe_neighbourhoods(centre_s, min(config.lobe_lights or 1, centre_s.shape[0]))
-    p = cross.shape[1]
-
+    table = lobe_table(dirs_s.astype(dt), config) if table is None else table
     # The quadrature weights seen from the point: a light at distance |p − X| instead of |p|
     # subtends |p|²/|p − X|² times its solid angle from the centre.
     local_a = solid_angles.astype(dt)[None, :] / gain_d
@@ -184,19 +204,10 @@ def _fit_batch_near_jit(cross, parallel, omega_o, foreground, pos_d, pos_s, soli
                         None if dk is None else dk[None], lobe_table=table)
         return {k: v[0] for k, v in res.items()}
 
-    dk = jnp.zeros((p,), dt) if dark is None else dark
-    body = jax.vmap(lambda *a: one(*a[:-1], None if dark is None else a[-1]), in_axes=(1, 1, 0, 0, 0, 0, 0, 0))
-    args = (cross, parallel, omega_o, foreground, dirs_d, dirs_s, local_a, dk)
-    c = NEAR_CHUNK
-    if c <= 0 or p <= c or p % c:
-        return body(*args)
-    # Sub-batches of NEAR_CHUNK pixels with lax.map (measured at P = 4096: 1024 → 5.1k px/s,
-    # one body 4.4k, 256 → 3.2k; per-pixel results, hence the same up to float rounding).
-    k = p // c
-    split = [a.reshape((a.shape[0], k, c) + a.shape[2:]).swapaxes(0, 1) if i < 2 else a.reshape((k, c) + a.shape[1:])
-             for i, a in enumerate(args)]
-    out = jax.lax.map(lambda xs: body(*xs), tuple(split))
-    return {name: v.reshape((p,) + v.shape[2:]) for name, v in out.items()}
+    # Sub-batches of NEAR_CHUNK pixels (measured at P = 4096: 1024 → 5.1k px/s, one body 4.4k,
+    # 256 → 3.2k; per-pixel results, hence the same up to float rounding).
+    return _in_chunks(jax.vmap(one, in_axes=(1, 1, 0, 0, 0, 0, 0, 0)), (cross, parallel),
+                      (omega_o, foreground, dirs_d, dirs_px, local_a, dark), cross.shape[1], NEAR_CHUNK)
 
 
 #: Pixels per sub-batch inside one jitted :func:`fit_batch` call. The body runs over sub-batches of
@@ -211,27 +222,14 @@ NEAR_CHUNK = int(os.environ.get("POLARFIELD_FIT_NEAR_CHUNK", "1024"))
 
 @partial(jax.jit, static_argnames=("config",))
 def _fit_batch_jit(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark=None,
-                   lobe_table=None):
-    p = cross.shape[1]
-    c = CHUNK
-    if lobe_table is None and config.method == "paper" and config.specular_refine == "joint" and 0 < config.lobe_lights < dirs_s.shape[0]:
-        # once per call, not once per sub-batch (a traced top-k of N×N costs ≈ 3.5 ms on this machine)
-        lobe_table = lobe_normal.lobe_neighbourhoods(dirs_s.astype(cross.dtype), config.lobe_lights)
-    if c <= 0 or p <= c or p % c:
-        return _fit_body(cross, parallel, omega_o, foreground, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dark,
-                         lobe_table)
-    k = p // c
-    n_l = cross.shape[0]
-    split_np = lambda x: x.reshape((n_l, k, c) + x.shape[2:]).swapaxes(0, 1)  # noqa: E731
-    split_p = lambda x: x.reshape((k, c) + x.shape[1:])  # noqa: E731
-    xs = (split_np(cross), split_np(parallel), split_p(omega_o), split_p(foreground), None if dark is None else split_p(dark))
+                   table=None):
+    # the neighbour table once per call, not once per sub-batch
+    table = lobe_table(dirs_s.astype(cross.dtype), config) if table is None else table
 
-    def one(a):
-        cr, pa, wo, fg, dk = a
-        return _fit_body(cr, pa, wo, fg, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dk, lobe_table)
+    def one(cr, pa, wo, fg, dk):
+        return _fit_body(cr, pa, wo, fg, dirs_d, dirs_s, solid_angles, ref_axis, kappa, scalars, config, dk, table)
 
-    out = jax.lax.map(one, xs)
-    return {name: v.reshape((p,) + v.shape[2:]) for name, v in out.items()}
+    return _in_chunks(one, (cross, parallel), (omega_o, foreground, dark), cross.shape[1], CHUNK)
 
 
 def _correlation(model, signal, valid):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .codes import Code
-from .pipeline import FitConfig, Rig, fit_batch, maps_of
+from .pipeline import FitConfig, Rig, fit_batch, lobe_table, maps_of
 
 
 @functools.lru_cache(maxsize=4)
@@ -103,12 +103,9 @@ def run_tile(job: dict) -> dict:
     fg = np.flatnonzero(energy > job["foreground_threshold"])
     rig = rig_arrays(cap, job["camera"], pairs)
     f32 = lambda a: jnp.asarray(np.asarray(a, np.float32))  # noqa: E731
-    from .lobe_normal import lobe_neighbourhoods
-
-    m = min(max(config.lobe_lights, 1), n)
     rig_j = Rig(f32(rig.dirs_d), f32(rig.dirs_s), f32(rig.solid_angles), f32(rig.reference_axis), kappa=rig.kappa,
                 positions_d=f32(rig.positions_d), positions_s=f32(rig.positions_s),
-                lobe_table=lobe_neighbourhoods(np.asarray(rig.dirs_s, np.float32), m))
+                lobe_table=lobe_table(np.asarray(rig.dirs_s, np.float32), config))
     points = None
     if job.get("points"):
         points = np.asarray(np.load(job["points"], mmap_mode="r")[y0:y1, x0:x1], np.float32).reshape(p, 3)
