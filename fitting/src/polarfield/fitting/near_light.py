@@ -9,8 +9,8 @@ The correction is a second pass:
 
 1. the first pass (the method as is) gives the fused normal map;
 2. :func:`integrate_depth` integrates it into a depth map by least squares over the foreground
-   (the camera's pixel pitch at the stage centre, gradients ``−n_x/n_z``, ``−n_y/n_z`` in the camera
-   frame; perspective: the log-depth gradients of a pinhole camera), anchored by pulling the
+   (the log-depth gradients of the pinhole camera, ``(ln z)_u = −(n·K⁻¹e_u)/(n·K⁻¹[u, v, 1])`` and
+   the same in v, slopes clipped at :data:`MAX_SLOPE`), anchored by pulling the
    silhouette to the depth of the contour of a round object centred on the stage (``d − r²/d`` for
    a sphere of radius r seen from distance d, r from the silhouette's area), the pixels of a ring
    near it placed in front of it by the relief a smooth occluding contour has (their distance to
@@ -29,8 +29,6 @@ import numpy as np
 
 #: Largest surface slope (tan of the angle between the normal and the view ray) used in the integration.
 MAX_SLOPE = 5.0
-#: Gradient equations are weighted by cos(normal, view ray) to this power.
-WEIGHT_POWER = 0.0
 #: View angles (degrees) of the normals of the pixels that anchor the depth to the contour.
 ANCHOR_DEGREES = (40.0, 80.0)
 #: Weight of the pull of every pixel to the contour's depth (regularity only).
@@ -39,28 +37,23 @@ REGULARIZATION = 1e-4
 ANCHOR_WEIGHT = 0.05
 
 
-def integrate_depth(normal, mask, cam, max_slope: float = None, weight_power: float = None) -> np.ndarray:
+def integrate_depth(normal, mask, cam, max_slope: float = MAX_SLOPE) -> np.ndarray:
     """Depth along the optical axis (metres, ``(H, W)``, NaN off `mask`) from world-frame `normal`
     ``(H, W, 3)`` on the foreground `mask`; see the module docstring."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.linalg import spsolve
 
-    max_slope = MAX_SLOPE if max_slope is None else max_slope
-    weight_power = WEIGHT_POWER if weight_power is None else weight_power
-
     h, w = mask.shape
     R = np.asarray(cam.R, float)
     Kinv = np.linalg.inv(np.asarray(cam.K, float))
     n_c = np.asarray(normal, float) @ R.T  # camera frame: x right, y down, z forward
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    ray = np.stack([u, v, np.ones_like(u)], -1) @ Kinv.T  # X = z · ray (z: depth along the axis)
+    ray = _rays(cam, h, w)  # X = z · ray (z: depth along the axis)
     # perspective: n·∂X/∂u = 0 with ∂X/∂u = z_u ray + z K⁻¹e_u gives (ln z)_u = −(n·K⁻¹e_u)/(n·ray)
     nr = np.sum(n_c * ray, -1)
     nr = np.where(nr < 0, np.minimum(nr, -1e-3), -1e-3)  # the visible side faces the camera
     cos = -nr / np.linalg.norm(ray, axis=-1)
     gx = np.clip(-(n_c @ Kinv[:, 0]) / nr, -max_slope * Kinv[0, 0], max_slope * Kinv[0, 0])
     gy = np.clip(-(n_c @ Kinv[:, 1]) / nr, -max_slope * Kinv[1, 1], max_slope * Kinv[1, 1])
-    wgt = cos ** weight_power
     z0 = float(cam.t[2])  # depth of the stage centre
     index = -np.ones((h, w), np.int64)
     index[mask] = np.arange(int(mask.sum()))
@@ -71,13 +64,12 @@ def integrate_depth(normal, mask, cam, max_slope: float = None, weight_power: fl
         b = index[dv:, du:]
         ok = (a >= 0) & (b >= 0)
         ia, ib = a[ok], b[ok]
-        ww = np.minimum(wgt[: h - dv, : w - du][ok], wgt[dv:, du:][ok])
         gg = 0.5 * (g[: h - dv, : w - du][ok] + g[dv:, du:][ok])
         e = eq + np.arange(ia.size)
         rows += [e, e]
         cols += [ib, ia]
-        vals += [ww, -ww]
-        rhs.append(ww * gg)
+        vals += [np.ones(ia.size), -np.ones(ia.size)]
+        rhs.append(gg)
         eq += ia.size
     # Anchor. The silhouette is the object's occluding contour; near it the surface curves away like
     # a circle seen edge-on, so a pixel at image distance δ from the contour whose normal is at
@@ -126,12 +118,15 @@ def integrate_depth(normal, mask, cam, max_slope: float = None, weight_power: fl
     return depth
 
 
+def _rays(cam, h: int, w: int) -> np.ndarray:
+    """``K⁻¹ [u, v, 1]`` for every pixel centre, ``(H, W, 3)`` in the camera frame (z = 1)."""
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    return np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(np.asarray(cam.K, float)).T
+
+
 def surface_points(depth, cam) -> np.ndarray:
     """World points ``(H, W, 3)`` at `depth` (along the optical axis) through every pixel centre."""
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    ray = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(np.asarray(cam.K, float)).T  # z = 1
-    X_c = ray * depth[..., None]
+    X_c = _rays(cam, *depth.shape) * depth[..., None]
     return (X_c - np.asarray(cam.t, float)) @ np.asarray(cam.R, float)  # Rᵀ (X_c − t)
 
 
