@@ -99,3 +99,34 @@ def test_compact_search_equals_searching_every_column(rng, pulsed, scope):
         fast = remove_overexposure(x, 0.5, delta, mode=mode, delta_scope=scope)
         np.testing.assert_array_equal(np.asarray(fast), np.asarray(full))
         assert int(jnp.sum(fast != x)) >= (2 * pulsed if mode == "single" else pulsed)
+
+
+def test_dense_columns_are_certified_and_the_result_is_exact(rng):
+    """Columns whose range exceeds ε but whose top values are dense (smooth OLAT responses) are
+    certified unchanged without a search (overexposure._no_top_gap); columns with a real gap, a
+    saturated top (ties), a gap just above ε or a gap below the searched depth are not skipped
+    wrongly: the hot path equals the full search on every column."""
+    from polarfield.fitting.overexposure import _no_top_gap
+
+    n, eps = 200, 0.5
+    smooth_cols = np.sort(rng.uniform(0, 3.0, (n, 64)), axis=0)[::-1]  # range ≈ 3 ≫ ε, dense
+    x = np.concatenate([smooth_cols, smooth_cols[:, :32].copy()], 1)
+    x[0, 64:72] += 1.0  # a pulse on top
+    x[:5, 72:76] = 4.0  # a saturated cluster (ties) above a gap
+    x[0, 76:80] = x[1, 76:80] + eps * 1.0001  # a gap just above ε
+    x[0, 80:84] = x[1, 80:84] + eps * 0.9999  # just below ε: no change
+    x[10, 84:88] = -5.0  # a gap at the bottom (outside the searched depth unless the column is short)
+    x = jnp.asarray(rng.permutation(x), jnp.float32)  # lighting order is not value order
+    cert = np.asarray(_no_top_gap(x, jnp.float32(eps), 8))
+    assert cert[:64].all()  # every dense column skipped
+    assert not cert[64:80].any()  # every column with a gap > ε near the top searched
+    for mode in ("single", "cluster"):
+        for it in (1, 2):
+            full = remove_overexposure(x, eps, 0.01, it, mode=mode, compact=None)
+            fast = remove_overexposure(x, eps, 0.01, it, mode=mode)
+            np.testing.assert_array_equal(np.asarray(fast), np.asarray(full))
+            ref = remove_overexposure(x, eps, 0.01, it, mode=mode, depth=None, compact=None)
+            fast_sort = remove_overexposure(x, eps, 0.01, it, mode=mode, depth=None)
+            np.testing.assert_array_equal(np.asarray(fast_sort), np.asarray(ref))
+    changed = np.asarray(jnp.any(remove_overexposure(x, eps, 0.01, 1, compact=None) != x, axis=0))
+    assert changed[64:80].all() and not changed[:64].any() and not changed[80:84].any()

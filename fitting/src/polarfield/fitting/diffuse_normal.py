@@ -5,7 +5,8 @@ With ``K`` fixed, ``B = Σ_K ω ωᵀ`` and ``a = Σ_K ω Ĩ``, Cauchy–Schwarz
 the exact maximiser ``n = N(B⁻¹a)`` and ``C_d* = sqrt(aᵀB⁻¹a)/||Ĩ||_K`` (the closed form of §6.2).
 The hot path starts from ``K = {k: n_init·ω_k > 0}`` (the paper's pre-filter, §4.6) and iterates the
 active set a fixed number of times (``K`` recomputed from the current ``n``), one 3×3 solve per pixel
-per step; the sums are GEMMs over the light axis (``mᵀ @ [ωωᵀ]`` and ``(m·Ĩ)ᵀ @ ω``).
+per step; the sums are GEMMs over the light axis on pixel-major copies (``m @ [ωωᵀ, 1]`` and
+``(m·Ĩ) @ ω``).
 
 Cast shadows ([P], ``shadow_passes``): the pre-filter drops only lights behind the tangent plane
 (attached shadows). A light blocked by other geometry still passes it, and its near-zero sample
@@ -69,18 +70,29 @@ def correlation(normal: Float[Array, "P 3"], signal: Float[Array, "N P"], direct
 
 def closed_form(signal: Float[Array, "N P"], directions: Float[Array, "N 3"], mask: Float[Array, "N P"]):
     """Exact maximiser of ``C_d`` for a fixed lit set: ``N(B⁻¹a)``, its ``C_d*`` and a validity flag."""
-    m = mask.astype(signal.dtype)
-    ll = outer6(directions).astype(signal.dtype)  # (N, 6)
-    b6 = m.T @ ll  # (P, 6)
-    a = (m * signal).T @ directions.astype(signal.dtype)  # (P, 3)
-    x, det = solve_sym3(b6, a)
-    count = jnp.sum(m, 0)
-    ok = (det > 0) & (count >= MIN_LIGHTS)
+    sig = signal.T
+    x, a, ok = _solve_lit(sig, directions.astype(signal.dtype), mask.T)
+    return normalize(x), _correlation_at(a, x, ok, sig, mask.T), ok
+
+
+def _solve_lit(signal_px, directions, mask_px):
+    """``x = B⁻¹a`` on the lit set, pixel-major (``(P, N)`` signal and mask): the sums over lights
+    are GEMMs ``(P, N) @ (N, k)`` (on CPU ≈ 2× faster than the same products on light-major stacks,
+    whose GEMMs contract the leading axis). **Returns:** ``(x, a, ok)``."""
+    m = mask_px.astype(signal_px.dtype)
+    ll = jnp.concatenate([outer6(directions), jnp.ones_like(directions[:, :1])], 1)  # (N, 7): ωωᵀ and 1
+    b7 = m @ ll  # (P, 7): B and the lit count
+    a = (m * signal_px) @ directions  # (P, 3)
+    x, det = solve_sym3(b7[:, :6], a)
+    return x, a, (det > 0) & (b7[:, 6] >= MIN_LIGHTS)
+
+
+def _correlation_at(a, x, ok, signal_px, mask_px):
+    """``C_d* = sqrt(aᵀB⁻¹a)/||Ĩ||_K`` (0 where degenerate or non-positive)."""
     quad = jnp.sum(a * x, -1)  # aᵀ B⁻¹ a
-    i2 = jnp.sum(m * signal * signal, 0)
+    i2 = jnp.sum(jnp.where(mask_px, signal_px * signal_px, 0), -1)
     good = ok & (quad > 0) & (i2 > 0)
-    c = jnp.where(good, jnp.sqrt(jnp.where(good, quad, 1)) / jnp.sqrt(jnp.where(good, i2, 1)), 0)
-    return normalize(x), c, ok
+    return jnp.where(good, jnp.sqrt(jnp.where(good, quad, 1)) / jnp.sqrt(jnp.where(good, i2, 1)), 0)
 
 
 def fit_diffuse_normal(
@@ -131,23 +143,30 @@ def unshadowed(signal: Float[Array, "N P"], directions: Float[Array, "N 3"], nor
 
 def _active_set(signal, directions, normal_init, iterations, fixed_set, visible, prefilter) -> DiffuseNormal:
     steps = 1 if (fixed_set or not prefilter) else iterations
+    dt = signal.dtype
+    directions = directions.astype(dt)
+    sig = signal.T  # pixel-major for the loop (see _solve_lit)
+    vis = None if visible is None else visible.T
 
-    def lit(n):
-        mask = (directions @ n.T) > 0 if prefilter else jnp.ones((directions.shape[0], n.shape[0]), bool)
-        return mask if visible is None else mask & visible
+    def lit(n):  # (P, N)
+        mask = (n @ directions.T) > 0 if prefilter else jnp.ones((n.shape[0], directions.shape[0]), bool)
+        return mask if vis is None else mask & vis
 
     def body(carry, _):
         # The lit set of the next step is computed once, from the normal this step returns.
-        n, mask, _, _, _ = carry
-        n_new, c, ok = closed_form(signal, directions, mask)
-        n_next = jnp.where(ok[:, None], n_new, n)
-        return (n_next, lit(n_next), mask, c, jnp.where(ok, 0, int(Code.DEGENERATE)).astype(jnp.int32)), None
+        n, mask, _, _, _, _ = carry
+        x, a, ok = _solve_lit(sig, directions, mask)
+        n_next = jnp.where(ok[:, None], normalize(x), n)
+        return (n_next, lit(n_next), mask, x, a, ok), None
 
     p = normal_init.shape[0]
     m0 = lit(normal_init)
-    init = (normal_init, m0, m0, jnp.zeros((p,), signal.dtype), jnp.zeros((p,), jnp.int32))
-    (n, mask_next, mask_last, c, code), _ = jax.lax.scan(body, init, None, length=steps)
-    changed = jnp.any(mask_next != mask_last, axis=0)  # the set still moved in the last step
+    zero3 = jnp.zeros((p, 3), dt)
+    init = (normal_init, m0, m0, zero3, zero3, jnp.zeros((p,), bool))
+    (n, mask_next, mask_last, x, a, ok), _ = jax.lax.scan(body, init, None, length=steps)
+    c = _correlation_at(a, x, ok, sig, mask_last)
+    code = jnp.where(ok, 0, int(Code.DEGENERATE)).astype(jnp.int32)
+    changed = jnp.any(mask_next != mask_last, axis=1)  # the set still moved in the last step
     code = code | flag(changed & (code == 0) & (not fixed_set), Code.ACTIVE_SET_CYCLING)
     code = code | flag(c <= 0, Code.NONPOSITIVE_CORRELATION)
     return DiffuseNormal(n, c, code)

@@ -35,6 +35,17 @@ def norm(v, axis: int = -1):
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1)), 0)
 
 
+def first_argmax(x, axis: int = 0):
+    """``jnp.argmax`` (first index of the maximum) as two plain reductions, a max and a min over
+    indices: XLA on CPU lowers the pair-carrying reduce of ``argmax`` to a scalar loop, ≈ 3× slower
+    (346 lights × 4096 pixels here). Rows that are all NaN give the axis length, not 0."""
+    m = jnp.max(x, axis=axis, keepdims=True)
+    shape = [1] * x.ndim
+    shape[axis] = x.shape[axis]
+    k = jnp.arange(x.shape[axis], dtype=jnp.int32).reshape(shape)
+    return jnp.min(jnp.where(x >= m, k, x.shape[axis]), axis=axis)
+
+
 def normalize(v, axis: int = -1, fallback=None):
     """``v / ||v||`` (method.md §1 ``N(v)``); zero vectors map to `fallback` (default: +z)."""
     sq = jnp.sum(v * v, axis=axis, keepdims=True)

@@ -37,17 +37,22 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .codes import Code, flag
-from .linalg import normalize, tangent_basis
+from .linalg import first_argmax, normalize, tangent_basis
 from .lm import lm_k
 from .lobe_fit import INIT_GRID, SIGMA_MAX, SIGMA_MIN
 from .ward import effective_reference_axis
 
 #: Joint LM iterations.
 ITERATIONS = 5
+#: Initial LM damping λ₀. Larger than the 1e-2 of the 2-parameter fits: the first Gauss–Newton steps
+#: from the Eq 13 normal and the grid σ overshoot on grazing pixels, and damping them converges in
+#: fewer iterations (`polarfield bench fit`'s sphere batch, 5 iterations: mean n_s error 0.44° at
+#: 1e-2, 0.21° at 0.3, 0.21° at 1).
+DAMPING = 0.3
 #: Smallest cosine kept in the log terms (grazing lights and views).
 COS_MIN = 1e-3
 #: Lights per pixel in the joint fit (the module docstring); 0 = all.
-LOBE_LIGHTS = 64
+LOBE_LIGHTS = 48
 
 
 def lobe_neighbourhoods(directions: Float[Array, "N 3"], m: int) -> Int[Array, "N m"]:
@@ -67,7 +72,7 @@ def lights_near_mirror(directions, omega_o, normal, m: int, table=None) -> Int[A
     ``r = 2(n·ω_o)n − ω_o`` of `normal`: ``(m, P)`` indices into `directions`. `table`: a
     precomputed :func:`lobe_neighbourhoods` (for per-pixel directions, from the stage centre's)."""
     r = 2 * jnp.sum(normal * omega_o, -1, keepdims=True) * normal - omega_o
-    nearest = jnp.argmax(directions @ r.T, axis=0)
+    nearest = first_argmax(directions @ r.T, axis=0)
     table = lobe_neighbourhoods(directions, m) if table is None else table[:, :m]
     return table[nearest].T
 
@@ -97,10 +102,15 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
     def ldot(v):  # ω_k·v per light and pixel, fused elementwise instead of a GEMM
         return comp[0] * v[None, :, 0] + comp[1] * v[None, :, 1] + comp[2] * v[None, :, 2]
 
-    io = ldot(omega_o)
-    hh = 2 + 2 * io
+    hh = 2 + 2 * ldot(omega_o)
     hok = hh > 1e-12
     inv_h = 1 / jnp.sqrt(jnp.where(hok, hh, 1))
+    # The half vectors h_k = (ω_k + ω_o)/|ω_k + ω_o|, once: every h·v below is one fused dot.
+    half = [(comp[c] + omega_o[None, :, c]) * inv_h for c in range(3)]
+
+    def hdot(v):
+        return half[0] * v[None, :, 0] + half[1] * v[None, :, 1] + half[2] * v[None, :, 2]
+
     K = ((ldot(normal_init)) > 0) & (jnp.sum(omega_o * normal_init, -1)[None, :] > 0) & hok
     w = K.astype(dt)
     i2 = jnp.sum(w * signal * signal, 0)
@@ -114,6 +124,9 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         return jnp.sum(v * x, -1)
 
     def geometry(n):
+        """Per light and pixel at normal `n`: everything of the lobe that does not depend on σ.
+        The view term ``−½ log cos_o`` of the exponent is one constant per pixel, which the
+        normalisation ``f/||f||`` cancels (and its derivative with it), so it is left out."""
         a = effective_reference_axis(n, a_ref)
         an = pix(a, n)[:, None]
         wv = a - an * n
@@ -121,61 +134,54 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         t = wv / wn
         b = jnp.cross(n, t)
         cos_i = jnp.maximum(ldot(n), COS_MIN)
-        cos_o = jnp.maximum(pix(omega_o, n), COS_MIN)
-        hn = (ldot(n) + pix(omega_o, n)[None, :]) * inv_h
-        ht = (ldot(t) + pix(omega_o, t)[None, :]) * inv_h
-        hb = (ldot(b) + pix(omega_o, b)[None, :]) * inv_h
-        if form == "tan2":
-            D = jnp.maximum(hn * hn, 1e-12)
-        else:
-            D = jnp.maximum((1 + hn) / 2, 1e-12)
-        return dict(a=a, an=an, wn=wn, t=t, b=b, cos_i=cos_i, cos_o=cos_o, hn=hn, ht=ht, hb=hb, D=D, U=ht * ht / D, V=hb * hb / D)
+        hn, ht, hb = hdot(n), hdot(t), hdot(b)
+        D = jnp.maximum(hn * hn, 1e-12) if form == "tan2" else jnp.maximum((1 + hn) / 2, 1e-12)
+        inv_d = 1 / D
+        return dict(a=a, an=an, wn=wn, t=t, hn=hn, ht=ht, hb=hb, inv_d=inv_d, inv_cos_i=1 / cos_i,
+                    log_cos_i=jnp.log(cos_i), U=ht * ht * inv_d, V=hb * hb * inv_d)
 
     def shape(n, q, g=None):
         g = geometry(n) if g is None else g
-        u = g["U"] * jnp.exp(-2 * q[:, 0])[None, :]
-        v = g["V"] * jnp.exp(-2 * q[:, 1])[None, :]
-        e = c_i_exp * jnp.log(g["cos_i"]) - 0.5 * jnp.log(g["cos_o"])[None, :] - u - v
-        e = jnp.where(K, e, -jnp.inf)
-        emax = jnp.max(e, 0)
+        s0 = jnp.exp(-2 * q[:, 0])[None, :]
+        s1 = jnp.exp(-2 * q[:, 1])[None, :]
+        u = g["U"] * s0
+        v = g["V"] * s1
+        e = c_i_exp * g["log_cos_i"] - u - v
+        emax = jnp.max(jnp.where(K, e, -jnp.inf), 0)
         emax = jnp.where(jnp.isfinite(emax), emax, 0)
-        f = jnp.where(K, jnp.exp(jnp.where(K, e - emax[None, :], 0)), 0)
+        f = w * jnp.exp(jnp.minimum(e - emax[None, :], 0))
         ff = jnp.sum(f * f, 0)
         phi = f / jnp.sqrt(jnp.where(ff > 0, ff, 1))[None, :]
-        return phi, u, v, g
+        return phi, u, v, s0, s1, g
 
-    def cost(x):
+    def cost(x, g=None):
         n, q = x
-        phi, _, _, _ = shape(n, q)
-        r = phi - ihat
+        r = shape(n, q, g)[0] - ihat
         return jnp.sum(r * r, 0)
 
-    def evaluate(x):
+    def evaluate(x, g=None):
         n, q = x
-        phi, u, v, g = shape(n, q)
+        phi, u, v, s0, s1, g = shape(n, q, g)
         p2 = phi * phi
         e1, e2 = tangent_basis(n)
+        # dE = (c − ½) dcos_i/cos_i − s0 dU − s1 dV with dU = (2 h·t dht − U dD)/D (V alike) and
+        # dD = ½ dhn (or 2 h·n dhn): per light, dE = A·dcos_i − B·dht − C·dhb + G·dhn.
+        coef_i = c_i_exp * g["inv_cos_i"]
+        coef_t = 2 * s0 * g["ht"] * g["inv_d"]
+        coef_b = 2 * s1 * g["hb"] * g["inv_d"]
+        coef_n = (u + v) * g["inv_d"] * (2 * g["hn"] if form == "tan2" else 0.5)
         cols = []
         for e in (e1, e2):
-            dcos_i = ldot(e)
-            dcos_o = pix(omega_o, e)
-            dhn = (dcos_i + dcos_o[None, :]) * inv_h
             dw = -pix(g["a"], e)[:, None] * n - g["an"] * e
             dtv = (dw - g["t"] * pix(g["t"], dw)[:, None]) / g["wn"]
             dbv = jnp.cross(e, g["t"]) + jnp.cross(n, dtv)
-            dht = (ldot(dtv) + pix(omega_o, dtv)[None, :]) * inv_h
-            dhb = (ldot(dbv) + pix(omega_o, dbv)[None, :]) * inv_h
-            dD = dhn * (2 * g["hn"] if form == "tan2" else 0.5)
-            dU = (2 * g["ht"] * dht - g["U"] * dD) / g["D"]
-            dV = (2 * g["hb"] * dhb - g["V"] * dD) / g["D"]
-            dE = (c_i_exp * dcos_i / g["cos_i"] - 0.5 * (dcos_o / g["cos_o"])[None, :]
-                  - jnp.exp(-2 * q[:, 0])[None, :] * dU - jnp.exp(-2 * q[:, 1])[None, :] * dV)
-            cols.append(dE)
+            cols.append(coef_i * ldot(e) - coef_t * hdot(dtv) - coef_b * hdot(dbv) + coef_n * hdot(e))
         cols += [2 * u, 2 * v]
         J = [phi * (c - jnp.sum(p2 * c, 0)[None, :]) for c in cols]
         r = phi - ihat
         k = len(J)
-        jtj = jnp.stack([jnp.stack([jnp.sum(J[i] * J[j], 0) for j in range(k)], -1) for i in range(k)], -2)
+        upper = {(i, j): jnp.sum(J[i] * J[j], 0) for i in range(k) for j in range(i, k)}
+        jtj = jnp.stack([jnp.stack([upper[min(i, j), max(i, j)] for j in range(k)], -1) for i in range(k)], -2)
         jtr = jnp.stack([jnp.sum(Ji * r, 0) for Ji in J], -1)
         return jnp.sum(r * r, 0), jtj, jtr
 
@@ -185,6 +191,7 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         n2 = normalize(n + d[:, :1] * e1 + d[:, 1:2] * e2)
         return n2, jnp.clip(q + d[:, 2:], lo, hi)
 
+    evaluate.geometry = geometry
     return evaluate, cost, update, has
 
 
@@ -211,16 +218,17 @@ def fit_lobe_and_normal(
         p = signal.shape[1]
         best_c = jnp.full((p,), jnp.inf, dt)
         best_q = jnp.full((p,), np.log(0.2), dt)
+        g0 = evaluate.geometry(normal_init)  # the grid's normal is fixed: its geometry once
         for s in INIT_GRID:
             qs = jnp.full((p,), np.log(s), dt)
-            c = cost((normal_init, jnp.stack([qs, qs], -1)))
+            c = cost((normal_init, jnp.stack([qs, qs], -1)), g0)
             better = c < best_c
             best_c = jnp.where(better, c, best_c)
             best_q = jnp.where(better, qs, best_q)
         q0 = jnp.stack([best_q, best_q], -1)
     else:
         q0 = jnp.log(jnp.clip(sigma_init, SIGMA_MIN, SIGMA_MAX))
-    res = lm_k((normal_init, q0), evaluate, update, iterations)
+    res = lm_k((normal_init, q0), evaluate, update, iterations, lam0=DAMPING)
     n, q = res.x
     at_bound = jnp.any((q <= lo + 1e-6) | (q >= hi - 1e-6), axis=-1)
     code = flag(~has, Code.NO_SPECULAR) | flag(has & at_bound, Code.AT_BOUND)

@@ -61,10 +61,11 @@ def remove_overexposure(
       sorts the whole signal (the exact reading). The two agree whenever the pulse holds at most
       `depth` samples; a first large gap deeper than that is not an overexposure pulse (a cast-shadow
       edge, say) and is left alone — the failure mode of the literal reading noted in §4.1.
-    - `compact`: a column whose range ``max − min`` is at most ``ε`` has no gap above ``ε``, so Alg 1
-      leaves it unchanged. When at most a fraction ``c`` of the columns (the smallest ``c`` of
-      `compact` that holds them) has a larger range, only those are gathered and searched (exact:
-      the result is the same, tested); otherwise every column is. Iterations after the first search
+    - `compact`: a column whose range ``max − min`` is at most ``ε``, or whose top values are dense
+      (:func:`_no_top_gap`), has no gap above ``ε`` where the search looks, so Alg 1 leaves it
+      unchanged. When at most a fraction ``c`` of the columns (the smallest ``c`` of `compact` that
+      holds them) is left, only those are gathered and searched (exact: the result is the same,
+      tested); otherwise every column is. Iterations after the first search
       only the columns the previous one changed. ``None`` searches every column every iteration.
 
     **Returns:** the cleaned signals, same shape and lighting order.
@@ -138,29 +139,65 @@ def remove_overexposure(
         return jax.lax.fori_loop(0, iterations, lambda _, lam: step(lam, d), signal)
 
     def on_columns(lam, active):
-        """One iteration, searching only the `active` columns when few enough to gather."""
+        """One iteration, searching only the `active` columns when few enough to gather; returns
+        the new signals and which columns changed."""
         def few(cap):
             def go(x):
                 # Padding repeats column 0; every copy gives the same result, so the scatter is exact.
                 idx = jnp.nonzero(active, size=cap, fill_value=0)[0]
                 dd = d[:, idx] if d.shape[1] > 1 else d
-                return x.at[:, idx].set(step(x[:, idx], dd))
+                sub = x[:, idx]
+                out = step(sub, dd)
+                changed = jnp.zeros((cols,), bool).at[idx].max(jnp.any(out != sub, axis=0))
+                return x.at[:, idx].set(out), changed
             return go
 
-        branches = [few(c) for c in caps] + [lambda x: step(x, d)]
+        def every(x):
+            out = step(x, d)
+            return out, jnp.any(out != x, axis=0)
+
+        branches = [few(c) for c in caps] + [every]
         which = jnp.searchsorted(jnp.asarray(caps), jnp.sum(active))  # first capacity >= count, else all
         return jax.lax.switch(which, branches, lam)
 
-    # Exact shortcuts: a column whose range is at most ε has no gap above ε; a column the previous
-    # iteration left unchanged has none either.
-    active = (jnp.max(signal, axis=0) - jnp.min(signal, axis=0)) > eps
+    # Exact shortcuts: a column the previous iteration left unchanged has no gap above ε, and
+    # neither has one certified by `_no_top_gap` (a range at most ε, or its top values dense).
+    active = ~_no_top_gap(signal, eps, depth)
     lam = signal
     for it in range(iterations):
-        new = on_columns(lam, active)
-        if it + 1 < iterations:
-            active = jnp.any(new != lam, axis=0)
-        lam = new
+        lam, active = on_columns(lam, active)
     return lam
+
+
+def _no_top_gap(signal, eps, depth: int):
+    """``(P,)`` True where Alg 1 certainly leaves the column unchanged: its range is at most ε, or no
+    gap between its top ``depth + 1`` distinct values exceeds ε.
+
+    The second test bins each value by its distance below the column maximum, in bins of width
+    ``h < ε/2``, and ORs one bit per bin (one pass, no sort). Two consecutive distinct values with no
+    empty bin between them lie in the same or adjacent bins, so they differ by less than ``2h < ε``;
+    if bins ``0 … k`` are all occupied, with ``k = depth`` (they then hold at least ``depth + 1``
+    distinct values, hence the top ``depth + 1``) or ``k`` the bin of the column minimum (the whole
+    column), no gap the search looks at exceeds ε. Smooth OLAT responses are dense near their peak,
+    so most bright columns are certified this way, and only the rest are searched."""
+    top = jnp.max(signal, axis=0)
+    span = top - jnp.min(signal, axis=0)
+    h = 0.499 * eps  # strictly below ε/2, with room for float rounding of the bin index
+    inv_h = 1 / jnp.where(h > 0, h, 1)
+    last = 30 if depth is None else int(min(depth, 30))  # bins 0 … 30 fit one uint32 with bin 31 spare
+    b = jnp.floor((top[None, :] - signal) * inv_h)
+    b = jnp.where(jnp.isfinite(b) & (b >= 0), jnp.minimum(b, 31), 31)
+    # The integer bin by the 2²³ trick (its float bits are 0x4B000000 + b): XLA's float → int
+    # conversion is a scalar loop on CPU, ≈ 2.5× slower than this whole pass.
+    b = jax.lax.bitcast_convert_type(b.astype(jnp.float32) + jnp.float32(8388608.0), jnp.uint32) - jnp.uint32(0x4B000000)
+    bits = jax.lax.reduce(jnp.left_shift(jnp.uint32(1), b), jnp.uint32(0), jax.lax.bitwise_or, (0,))
+    k_min = jnp.floor(span * inv_h)  # the bin of the column minimum
+    k = jnp.clip(k_min, 0, last).astype(jnp.uint32)
+    need = jnp.left_shift(jnp.uint32(2), k) - 1  # bins 0 … k
+    dense = ((bits & need) == need) & (h > 0) & jnp.isfinite(span)
+    if depth is None:  # the full sort looks at every gap: only a whole-column certificate holds
+        dense = dense & (k_min <= last)
+    return (span <= eps) | dense
 
 
 def suggest_epsilon(saturation: float | None, high_percentile: float | None = None, fraction: float = 0.5) -> float:
