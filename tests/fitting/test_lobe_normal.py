@@ -38,12 +38,18 @@ def test_analytic_jacobian_matches_autodiff(lights, rng):
 
     d, n, wo, sx, sy, sig = render(lights, rng, 3)
     n0 = jnp.asarray(perturb(rng, np.asarray(n), 4))
-    evaluate, cost, update, _ = problem(sig, d, wo, n0, REF)
-    q0 = jnp.log(jnp.asarray([[0.25, 0.2], [0.15, 0.3], [0.3, 0.3]]))
-    _, jtj, jtr = evaluate((n0, q0))
+    from polarfield.fitting.lm import symmetric
 
-    def c(step):
-        return cost(update((n0, q0), step)).sum()
+    evaluate, cost, update, _, start = problem(sig, d, wo, n0, REF)
+    x0 = start(n0, jnp.log(jnp.asarray([[0.25, 0.2], [0.15, 0.3], [0.3, 0.3]])))
+    _, upper, jtr = evaluate(x0)
+    jtj, jtr = symmetric(upper, 4), jnp.stack(jtr, -1)
+
+    def step(x, s):  # s (P, 4): tangent-plane step of n, then log σ
+        return update(x, tuple(s.T))
+
+    def c(s):
+        return cost(step(x0, s)).sum()
 
     zero = jnp.zeros((3, 4))
     g_ad = jax.grad(c)(zero)
@@ -51,7 +57,7 @@ def test_analytic_jacobian_matches_autodiff(lights, rng):
     h = 1e-6
     for i in range(4):
         e = zero.at[:, i].set(h)
-        fd = (cost(update((n0, q0), e)) - cost(update((n0, q0), -e))) / (2 * h)
+        fd = (cost(step(x0, e)) - cost(step(x0, -e))) / (2 * h)
         np.testing.assert_allclose(jtr[:, i], fd / 2, rtol=1e-4, atol=1e-9)
     # JᵀJ is symmetric positive semi-definite
     np.testing.assert_allclose(jtj, np.swapaxes(np.asarray(jtj), 1, 2), atol=1e-12)

@@ -79,10 +79,10 @@ def _solve_lit(signal_px, directions, mask_px):
     """``x = B⁻¹a`` on the lit set, pixel-major (``(P, N)`` signal and mask): the sums over lights
     are GEMMs ``(P, N) @ (N, k)`` (on CPU ≈ 2× faster than the same products on light-major stacks,
     whose GEMMs contract the leading axis). **Returns:** ``(x, a, ok)``."""
-    m = mask_px.astype(signal_px.dtype)
+    m = jnp.where(mask_px, jnp.ones((), signal_px.dtype), 0)
     ll = jnp.concatenate([outer6(directions), jnp.ones_like(directions[:, :1])], 1)  # (N, 7): ωωᵀ and 1
     b7 = m @ ll  # (P, 7): B and the lit count
-    a = (m * signal_px) @ directions  # (P, 3)
+    a = jnp.where(mask_px, signal_px, 0) @ directions  # (P, 3)
     x, det = solve_sym3(b7[:, :6], a)
     return x, a, (det > 0) & (b7[:, 6] >= MIN_LIGHTS)
 

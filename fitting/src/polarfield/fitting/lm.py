@@ -1,6 +1,7 @@
-"""Batched fixed-iteration Levenberg–Marquardt for 2-parameter per-pixel least squares.
+"""Batched fixed-iteration Levenberg–Marquardt for small per-pixel least squares.
 
-The hot-path solver of the specular normal (Eq 13) and the lobe fit (Eq 15), in plain JAX and without
+The hot-path solver of the specular normal (Eq 13), the lobe fit (Eq 15) (:func:`lm2`, 2 parameters)
+and the joint n_s/σ fit (:func:`lm_rows`, 4 parameters), in plain JAX and without
 a solver library (conventions rule 12; fitting.md §3, §7: 20–100× faster than vmapped library
 solvers). Every pixel runs the same fixed number of iterations, so no lane waits on another and no
 ``while_loop`` is involved; the normal equations come from analytic Jacobians supplied by the caller.
@@ -86,28 +87,37 @@ def _solve2(a, b, c, r0, r1):
     return jnp.where(ok, (c * r0 - b * r1) * inv, 0), jnp.where(ok, (a * r1 - b * r0) * inv, 0)
 
 
-def cholesky_solve(A, b):
-    """Solve ``A x = b`` for batched SPD ``A`` ``(P, k, k)`` by an unrolled Cholesky (k static, small).
+def upper_index(i: int, j: int, k: int) -> int:
+    """Position of entry ``(i, j)`` (either order) of a symmetric ``k × k`` matrix in its row-major
+    upper triangle ``(0,0), (0,1), …, (0,k−1), (1,1), …``."""
+    i, j = min(i, j), max(i, j)
+    return i * k - i * (i - 1) // 2 + (j - i)
 
-    Elementwise over the batch, so XLA fuses it; non-positive pivots give ``x = 0`` for that pixel.
-    """
-    k = A.shape[-1]
+
+def symmetric(upper, k: int):
+    """``(P, k, k)`` from the row-major upper triangle (a tuple of ``(P,)`` entries)."""
+    return jnp.stack([jnp.stack([upper[upper_index(i, j, k)] for j in range(k)], -1) for i in range(k)], -2)
+
+
+def _cholesky_upper(upper, b, k: int):
+    """:func:`cholesky_solve` on the upper triangle and right-hand side as tuples of ``(P,)`` arrays
+    (no ``(P, k, k)`` array is built: every entry stays a separate, fusible elementwise value)."""
     L = [[None] * k for _ in range(k)]
-    ok = jnp.ones(A.shape[:1], bool)
+    ok = None
     for i in range(k):
         for j in range(i + 1):
-            s = A[:, i, j]
+            s = upper[upper_index(i, j, k)]
             for m in range(j):
                 s = s - L[i][m] * L[j][m]
             if i == j:
                 good = s > 0
-                ok = ok & good
+                ok = good if ok is None else ok & good
                 L[i][i] = jnp.sqrt(jnp.where(good, s, 1))
             else:
                 L[i][j] = s / L[j][j]
     y = [None] * k
     for i in range(k):
-        s = b[:, i]
+        s = b[i]
         for m in range(i):
             s = s - L[i][m] * y[m]
         y[i] = s / L[i][i]
@@ -117,17 +127,48 @@ def cholesky_solve(A, b):
         for m in range(i + 1, k):
             s = s - L[m][i] * x[m]
         x[i] = s / L[i][i]
-    out = jnp.stack(x, -1)
-    return jnp.where(ok[:, None], out, 0)
+    return tuple(jnp.where(ok, xi, 0) for xi in x)
 
 
-def lm_k(x0, evaluate: Callable, update: Callable, iterations: int, lam0: float = 1e-2, gtol: float = 1e-4) -> LMResult:
-    """:func:`lm2` for ``k`` parameters: ``evaluate(x) -> (cost (P,), JᵀJ (P, k, k), Jᵀr (P, k))``,
-    ``update(x, d (P, k)) -> x'``."""
+def lm_rows(x0: tuple, evaluate: Callable, update: Callable, iterations: int, lam0: float = 1e-2, gtol: float = 1e-4,
+            first: Callable | None = None) -> LMResult:
+    """:func:`lm2` for ``k`` parameters, with everything per pixel as ``(P,)`` rows.
 
-    def solve(h, g, lam):
-        diag = jnp.diagonal(h, axis1=1, axis2=2)
-        damp = h + (lam[:, None] * diag + 1e-12)[:, :, None] * jnp.eye(h.shape[-1], dtype=h.dtype)[None]
-        return cholesky_solve(damp, -g)
+    - `x0`: the state, a tuple of ``(P,)`` arrays (parameters and anything `update` derives from them);
+    - ``evaluate(x) -> (cost, JᵀJ, Jᵀr)``: ``JᵀJ`` its row-major upper triangle (:func:`upper_index`)
+      and ``Jᵀr`` as tuples of ``(P,)`` arrays;
+    - ``update(x, d) -> x'`` with ``d`` a tuple of ``k`` ``(P,)`` steps;
+    - `first`, if given, evaluates the start instead of `evaluate` (a caller holding parts of it).
 
-    return _loop(x0, evaluate, update, iterations, lam0, gtol, solve, lambda g: jnp.sqrt(jnp.sum(g * g, -1)))
+    The loop carries one ``(R, P)`` array (state, cost, normal equations): the accept-or-keep choice
+    is then one kernel, not one per value (on CPU each small kernel costs more than its arithmetic).
+    ``result.x`` is the state tuple."""
+    f0, h0, g0 = (evaluate if first is None else first)(x0)
+    nx, nh, k = len(x0), len(h0), len(g0)
+
+    def pack(x, f, h, g):
+        return jnp.stack([*x, f, *h, *g])
+
+    def unpack(rows):
+        r = tuple(rows[i] for i in range(rows.shape[0]))
+        return r[:nx], r[nx], r[nx + 1:nx + 1 + nh], r[nx + 1 + nh:]
+
+    def body(_, carry):
+        rows, lam = carry
+        x, f, h, g = unpack(rows)
+        damped = list(h)
+        for i in range(k):
+            ii = upper_index(i, i, k)
+            damped[ii] = h[ii] * (1 + lam) + 1e-12
+        d = _cholesky_upper(tuple(damped), tuple(-gi for gi in g), k)
+        xn = update(x, d)
+        fn, hn, gn = evaluate(xn)
+        ok = jnp.isfinite(fn) & (fn < f)
+        rows = jnp.where(ok[None, :], pack(xn, fn, hn, gn), rows)
+        return rows, jnp.clip(jnp.where(ok, lam * 0.3, lam * 10), 1e-9, 1e9)
+
+    rows0 = pack(x0, f0, h0, g0)
+    rows, _ = jax.lax.fori_loop(0, iterations, body, (rows0, jnp.full(f0.shape, lam0, rows0.dtype)))
+    x, f, _, g = unpack(rows)
+    err = 2 * jnp.sqrt(sum(gi * gi for gi in g))
+    return LMResult(x, f, err, err <= gtol)

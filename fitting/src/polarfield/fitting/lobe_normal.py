@@ -22,9 +22,11 @@ and ``dφ = φ (dE − Σ_K φ² dE)`` for ``φ = f/||f||``.
 **Light subset (hot path).** The fit runs on the ``lights`` lights nearest the mirror direction of the
 starting normal (:func:`lights_near_mirror`: the rig light closest to it and its nearest neighbours
 by angle, from a table built once per batch), not on all ``N``. On noiseless data any subset that
-constrains the lobe has the true ``(n, σ)`` as its optimum; the default 64 of Light Stage X's 346
-lights is a cone of ≈ 50° around the mirror direction, which holds a σ = 0.4 lobe out to ``e^{-1}``
-in the half-vector (tested against the full set). ``lights=0`` uses every light.
+constrains the lobe has the true ``(n, σ)`` as its optimum; the default 48 of Light Stage X's 346
+lights is a cone of ≈ 44° around the mirror direction, which holds a σ = 0.4 lobe out to about
+``e^{-1}`` (half-vector angle ``atan 0.4 ≈ 22°``, twice that in light space; tested against the full
+set, and 64 lights gave the same figures on the simulator's scenes at 4/3 the cost). ``lights=0``
+uses every light.
 """
 
 from __future__ import annotations
@@ -37,10 +39,11 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .codes import Code, flag
-from .linalg import first_argmax, normalize, tangent_basis
-from .lm import lm_k
+from . import vec3 as v3
+from .linalg import first_argmax
+from .lm import lm_rows
 from .lobe_fit import INIT_GRID, SIGMA_MAX, SIGMA_MIN
-from .ward import effective_reference_axis
+from .ward import PARALLEL_LIMIT
 
 #: Joint LM iterations.
 ITERATIONS = 5
@@ -87,9 +90,12 @@ class LobeNormal(NamedTuple):
 
 def problem(signal, directions, omega_o, normal_init, reference_axis, form: str = "paper", ward_cos: bool = True,
             lights: int = LOBE_LIGHTS, table=None):
-    """The least-squares problem of the joint fit: ``(evaluate, cost, update, has)`` for :func:`lm_k`,
-    with state ``(n (P,3), q = log σ (P,2))``; the lit set is fixed from `normal_init`, on the
-    `lights` lights nearest its mirror direction (0: all)."""
+    """The least-squares problem of the joint fit: ``(evaluate, cost, update, has, start)`` for
+    :func:`lm_rows`. The state is a tuple of ``(P,)`` rows, ``(n_x, n_y, n_z, log σ_x, log σ_y)``
+    followed by the tangent basis ``e1, e2`` of ``n`` (the step's plane, derived by `update`);
+    ``start(n (P,3), q (P,2))`` builds it. The lit set is fixed from `normal_init`, on the `lights`
+    lights nearest its mirror direction (0: all). Per-pixel vectors are kept as three rows
+    (:mod:`.vec3`), light-by-pixel values as ``(m, P)`` arrays."""
     dt = signal.dtype
     L = directions.astype(dt)
     if 0 < lights < L.shape[0]:
@@ -98,41 +104,39 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         signal = jnp.take_along_axis(signal, idx, axis=0)
     else:
         comp = [L[:, c:c + 1] for c in range(3)]  # (N, 1) each, broadcast over pixels
+    wo = v3.split(omega_o.astype(dt))
 
     def ldot(v):  # ω_k·v per light and pixel, fused elementwise instead of a GEMM
-        return comp[0] * v[None, :, 0] + comp[1] * v[None, :, 1] + comp[2] * v[None, :, 2]
+        return comp[0] * v[0][None, :] + comp[1] * v[1][None, :] + comp[2] * v[2][None, :]
 
-    hh = 2 + 2 * ldot(omega_o)
+    hh = 2 + 2 * ldot(wo)
     hok = hh > 1e-12
     inv_h = 1 / jnp.sqrt(jnp.where(hok, hh, 1))
     # The half vectors h_k = (ω_k + ω_o)/|ω_k + ω_o|, once: every h·v below is one fused dot.
-    half = [(comp[c] + omega_o[None, :, c]) * inv_h for c in range(3)]
+    half = [(comp[c] + wo[c][None, :]) * inv_h for c in range(3)]
 
     def hdot(v):
-        return half[0] * v[None, :, 0] + half[1] * v[None, :, 1] + half[2] * v[None, :, 2]
+        return half[0] * v[0][None, :] + half[1] * v[1][None, :] + half[2] * v[2][None, :]
 
-    K = ((ldot(normal_init)) > 0) & (jnp.sum(omega_o * normal_init, -1)[None, :] > 0) & hok
+    n_init = v3.split(normal_init.astype(dt))
+    K = (ldot(n_init) > 0) & (v3.dot(wo, n_init)[None, :] > 0) & hok
     w = K.astype(dt)
     i2 = jnp.sum(w * signal * signal, 0)
     has = (i2 > 0) & (jnp.sum(w * signal, 0) > 0)
     ihat = w * signal / jnp.sqrt(jnp.where(has, i2, 1))[None, :]
     c_i_exp = (1.0 if ward_cos else 0.0) - 0.5
     lo, hi = float(np.log(SIGMA_MIN)), float(np.log(SIGMA_MAX))
-    a_ref = jnp.asarray(reference_axis, dt)
-
-    def pix(v, x):  # per-pixel dot (P,)
-        return jnp.sum(v * x, -1)
 
     def geometry(n):
-        """Per light and pixel at normal `n`: everything of the lobe that does not depend on σ.
-        The view term ``−½ log cos_o`` of the exponent is one constant per pixel, which the
-        normalisation ``f/||f||`` cancels (and its derivative with it), so it is left out."""
-        a = effective_reference_axis(n, a_ref)
-        an = pix(a, n)[:, None]
-        wv = a - an * n
-        wn = jnp.sqrt(jnp.maximum(pix(wv, wv), 1e-30))[:, None]
-        t = wv / wn
-        b = jnp.cross(n, t)
+        """Per light and pixel at normal `n` (three rows): everything of the lobe that does not
+        depend on σ. The view term ``−½ log cos_o`` of the exponent is one constant per pixel,
+        which the normalisation ``f/||f||`` cancels (and its derivative with it), so it is left out."""
+        a = v3.effective_reference_axis(n, reference_axis, PARALLEL_LIMIT)
+        an = v3.dot(a, n)
+        wv = v3.axpy(-an, n, a)
+        wn = jnp.sqrt(jnp.maximum(v3.dot(wv, wv), 1e-30))
+        t = v3.scale(1 / wn, wv)
+        b = v3.cross(n, t)
         cos_i = jnp.maximum(ldot(n), COS_MIN)
         hn, ht, hb = hdot(n), hdot(t), hdot(b)
         D = jnp.maximum(hn * hn, 1e-12) if form == "tan2" else jnp.maximum((1 + hn) / 2, 1e-12)
@@ -142,8 +146,8 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
 
     def shape(n, q, g=None):
         g = geometry(n) if g is None else g
-        s0 = jnp.exp(-2 * q[:, 0])[None, :]
-        s1 = jnp.exp(-2 * q[:, 1])[None, :]
+        s0 = jnp.exp(-2 * q[0])[None, :]
+        s1 = jnp.exp(-2 * q[1])[None, :]
         u = g["U"] * s0
         v = g["V"] * s1
         e = c_i_exp * g["log_cos_i"] - u - v
@@ -155,44 +159,49 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         return phi, u, v, s0, s1, g
 
     def cost(x, g=None):
-        n, q = x
-        r = shape(n, q, g)[0] - ihat
+        r = shape(x[0:3], x[3:5], g)[0] - ihat
         return jnp.sum(r * r, 0)
 
     def evaluate(x, g=None):
-        n, q = x
+        n, q, e1, e2 = x[0:3], x[3:5], x[5:8], x[8:11]
         phi, u, v, s0, s1, g = shape(n, q, g)
         p2 = phi * phi
-        e1, e2 = tangent_basis(n)
         # dE = (c − ½) dcos_i/cos_i − s0 dU − s1 dV with dU = (2 h·t dht − U dD)/D (V alike) and
         # dD = ½ dhn (or 2 h·n dhn): per light, dE = A·dcos_i − B·dht − C·dhb + G·dhn.
         coef_i = c_i_exp * g["inv_cos_i"]
         coef_t = 2 * s0 * g["ht"] * g["inv_d"]
         coef_b = 2 * s1 * g["hb"] * g["inv_d"]
         coef_n = (u + v) * g["inv_d"] * (2 * g["hn"] if form == "tan2" else 0.5)
+        t = g["t"]
         cols = []
         for e in (e1, e2):
-            dw = -pix(g["a"], e)[:, None] * n - g["an"] * e
-            dtv = (dw - g["t"] * pix(g["t"], dw)[:, None]) / g["wn"]
-            dbv = jnp.cross(e, g["t"]) + jnp.cross(n, dtv)
+            # motion of the tangent frame t(n) of the reference-axis rule along e
+            dw = v3.axpy(-v3.dot(g["a"], e), n, v3.scale(-g["an"], e))
+            dtv = v3.scale(1 / g["wn"], v3.axpy(-v3.dot(t, dw), t, dw))
+            dbv = tuple(x1 + x2 for x1, x2 in zip(v3.cross(e, t), v3.cross(n, dtv)))
             cols.append(coef_i * ldot(e) - coef_t * hdot(dtv) - coef_b * hdot(dbv) + coef_n * hdot(e))
         cols += [2 * u, 2 * v]
         J = [phi * (c - jnp.sum(p2 * c, 0)[None, :]) for c in cols]
         r = phi - ihat
         k = len(J)
-        upper = {(i, j): jnp.sum(J[i] * J[j], 0) for i in range(k) for j in range(i, k)}
-        jtj = jnp.stack([jnp.stack([upper[min(i, j), max(i, j)] for j in range(k)], -1) for i in range(k)], -2)
-        jtr = jnp.stack([jnp.sum(Ji * r, 0) for Ji in J], -1)
+        jtj = tuple(jnp.sum(J[i] * J[j], 0) for i in range(k) for j in range(i, k))  # upper triangle
+        jtr = tuple(jnp.sum(Ji * r, 0) for Ji in J)
         return jnp.sum(r * r, 0), jtj, jtr
 
+    def start(n, q):
+        nn = v3.split(n.astype(dt))
+        e1, e2 = v3.tangent_basis(nn)
+        return (*nn, q[:, 0].astype(dt), q[:, 1].astype(dt), *e1, *e2)
+
     def update(x, d):
-        n, q = x
-        e1, e2 = tangent_basis(n)
-        n2 = normalize(n + d[:, :1] * e1 + d[:, 1:2] * e2)
-        return n2, jnp.clip(q + d[:, 2:], lo, hi)
+        n, q, e1, e2 = x[0:3], x[3:5], x[5:8], x[8:11]
+        n2 = v3.normalize(v3.axpy(d[0], e1, v3.axpy(d[1], e2, n)))
+        q2 = tuple(jnp.clip(qi + di, lo, hi) for qi, di in zip(q, d[2:]))
+        b1, b2 = v3.tangent_basis(n2)
+        return (*n2, *q2, *b1, *b2)
 
     evaluate.geometry = geometry
-    return evaluate, cost, update, has
+    return evaluate, cost, update, has, start
 
 
 def fit_lobe_and_normal(
@@ -211,25 +220,28 @@ def fit_lobe_and_normal(
     """Jointly refine ``n_s`` and σ; see the module docstring. Inputs as in :func:`fit_sigma`;
     `sigma_init` ``None`` starts from the best isotropic width of :data:`INIT_GRID` at `normal_init`
     (A24), evaluated on the same light subset."""
-    evaluate, cost, update, has = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights, table)
+    evaluate, cost, update, has, start = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights, table)
     lo, hi = float(np.log(SIGMA_MIN)), float(np.log(SIGMA_MAX))
+    g0 = None
     if sigma_init is None:
         dt = signal.dtype
         p = signal.shape[1]
+        n0 = v3.split(normal_init.astype(dt))
         best_c = jnp.full((p,), jnp.inf, dt)
         best_q = jnp.full((p,), np.log(0.2), dt)
-        g0 = evaluate.geometry(normal_init)  # the grid's normal is fixed: its geometry once
+        g0 = evaluate.geometry(n0)  # the grid's normal is fixed: its geometry once
         for s in INIT_GRID:
             qs = jnp.full((p,), np.log(s), dt)
-            c = cost((normal_init, jnp.stack([qs, qs], -1)), g0)
+            c = cost((*n0, qs, qs), g0)
             better = c < best_c
             best_c = jnp.where(better, c, best_c)
             best_q = jnp.where(better, qs, best_q)
         q0 = jnp.stack([best_q, best_q], -1)
     else:
         q0 = jnp.log(jnp.clip(sigma_init, SIGMA_MIN, SIGMA_MAX))
-    res = lm_k((normal_init, q0), evaluate, update, iterations, lam0=DAMPING)
-    n, q = res.x
+    res = lm_rows(start(normal_init, q0), evaluate, update, iterations, lam0=DAMPING,
+                  first=None if g0 is None else (lambda x: evaluate(x, g0)))
+    n, q = v3.join(res.x[0:3]), jnp.stack(res.x[3:5], -1)
     at_bound = jnp.any((q <= lo + 1e-6) | (q >= hi - 1e-6), axis=-1)
     code = flag(~has, Code.NO_SPECULAR) | flag(has & at_bound, Code.AT_BOUND)
     code = code | flag(has & ~res.converged & ~at_bound, Code.NOT_CONVERGED)

@@ -78,8 +78,11 @@ def step_rates(p: int) -> dict:
         return LF.fit_sigma(g, W.lobe_geometry(b.dirs_s, b.omega_o, n, t, bb, ward_cos=True))
 
     r["lobe sigma (Eq 15, LM)"] = _rate(sig, (gs, ns), p)
-    s0 = sig(gs, ns).sigma
-    r["joint n_s + sigma refinement (LM)"] = _rate(lambda g, n, s: LN.fit_lobe_and_normal(g, b.dirs_s, b.omega_o, n, s, b.reference_axis), (gs, ns, s0), p)
+    # As the pipeline runs it: from the Eq 13 normal and the isotropic-grid σ start, the light
+    # table built once per tile and passed in.
+    table = LN.lobe_neighbourhoods(b.dirs_s, LN.LOBE_LIGHTS)
+    r["joint n_s + sigma refinement (LM)"] = _rate(lambda g, n, t: LN.fit_lobe_and_normal(g, b.dirs_s, b.omega_o, n, None, b.reference_axis, table=t),
+                                                   (gs, ns, table), p)
     r["albedo refinement (Eq 16-17)"] = _rate(lambda l, g: (AR.refine_diffuse_albedo(l, b.dirs_d, pr["n_d0"]), AR.refine_specular_albedo(g, pr["lobe"].T)), (ld, gs), p)
 
     def vis(gd, gs):
@@ -112,18 +115,19 @@ def step_rates(p: int) -> dict:
     return {"steps": r, "end_to_end": e2e}
 
 
-def reference_rates(p: int) -> dict:
-    """px/s of optimistix and of the paper's jaxopt configuration on each solver sub-problem."""
+def reference_rates(p: int, repeat: int = 3) -> dict:
+    """px/s of optimistix and of the paper's jaxopt configuration on each solver sub-problem (best of
+    `repeat` calls, like ours)."""
     b = make_batch(p, seed=1)
     pr = prepare(b)
     funs, resids, starts = objectives(b)
     out = {"jaxopt (paper configuration)": {}, "optimistix": {}}
     for sub in ("n_d", "rho_d", "n_s", "rho_s", "sigma"):
         d = {k: pr[k] for k in data_keys(sub)}
-        spp, _ = time_solver(make_solver(PAPER_CONFIGURATION[sub], funs[sub], resids.get(sub), 500), starts[sub](pr), d)
+        spp, _ = time_solver(make_solver(PAPER_CONFIGURATION[sub], funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat)
         out["jaxopt (paper configuration)"][sub] = (1 / spp, PAPER_CONFIGURATION[sub])
         name = "optimistix LM" if sub == "sigma" else "optimistix BFGS"
-        spp, _ = time_solver(make_solver(name, funs[sub], resids.get(sub), 500), starts[sub](pr), d)
+        spp, _ = time_solver(make_solver(name, funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat)
         out["optimistix"][sub] = (1 / spp, name)
     return out
 

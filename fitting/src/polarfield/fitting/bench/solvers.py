@@ -58,13 +58,16 @@ def make_solver(name: str, f, r, maxiter: int):
 
 
 def time_solver(solve, x0, data, repeat: int = 1):
-    """(seconds per pixel, result) of ``jit(vmap(solve))`` after one warm-up (compile) call."""
+    """(seconds per pixel, result) of ``jit(vmap(solve))``: the best of `repeat` timed calls after one
+    warm-up (compile) call (the best, as for the fitting core's own kernels in ``bench fit``)."""
     fn = jax.jit(jax.vmap(solve))
     jax.block_until_ready(fn(x0, data))
-    t0 = time.perf_counter()
+    best = float("inf")
     for _ in range(repeat):
+        t0 = time.perf_counter()
         x = jax.block_until_ready(fn(x0, data))
-    return (time.perf_counter() - t0) / repeat / x0.shape[0], x
+        best = min(best, time.perf_counter() - t0)
+    return best / x0.shape[0], x
 
 
 def table3(pixels: int = 128, maxiter: int = 500, solvers=JAXOPT_SOLVERS + ("optimistix BFGS", "optimistix LM"), subproblems=SUBPROBLEMS, log=None):
