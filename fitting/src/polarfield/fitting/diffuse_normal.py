@@ -148,8 +148,13 @@ def _active_set(signal, directions, normal_init, iterations, fixed_set, visible,
     sig = signal.T  # pixel-major for the loop (see _solve_lit)
     vis = None if visible is None else visible.T
 
-    def lit(n):  # (P, N)
-        mask = (n @ directions.T) > 0 if prefilter else jnp.ones((n.shape[0], directions.shape[0]), bool)
+    lx, ly, lz = (directions[None, :, c] for c in range(3))
+
+    def lit(n):  # (P, N); n·ω elementwise (a K = 3 GEMM is slower than the fused products)
+        if not prefilter:
+            mask = jnp.ones((n.shape[0], directions.shape[0]), bool)
+        else:
+            mask = (n[:, 0:1] * lx + n[:, 1:2] * ly + n[:, 2:3] * lz) > 0
         return mask if vis is None else mask & vis
 
     def body(carry, _):

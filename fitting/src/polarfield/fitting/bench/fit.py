@@ -11,6 +11,10 @@ All on this machine, in one run, N = 346 (Light Stage X), float32, synthetic sph
   steps by theirs and keeps our closed-form steps;
 - EXR decoding px/s on its own line (a synthetic capture written and read back band by band);
 - peak resident memory of a synthetic 2048×2048 fit (346 × 2 frames, streamed), in a subprocess.
+
+Every rate, ours and the references', is the best call (after a compile call) of at least 3 and of
+as many as fit in :data:`MIN_TIMED_S` seconds, so a kernel of a few milliseconds and a reference
+solver of a second per call are sampled over the same stretch of the shared machine's noise.
 """
 
 from __future__ import annotations
@@ -30,18 +34,23 @@ from .problems import data_keys, make_batch, objectives, prepare
 from .solvers import PAPER_CONFIGURATION, make_solver, time_solver
 
 GIB = 1024**3
+#: Each of our kernels is timed over at least this many seconds of calls (see `_rate`).
+MIN_TIMED_S = 1.0
 
 
-def _rate(fn, args, p, repeat=3):
-    """px/s of the jitted `fn`: the best of `repeat` timed calls after a warm-up (compile) call
-    (the best, not the mean, because the shared machine's noise only ever adds time)."""
+def _rate(fn, args, p, repeat=3, budget_s=MIN_TIMED_S):
+    """px/s of the jitted `fn`: the best of at least `repeat` timed calls after a warm-up (compile)
+    call, and of as many more as fit in `budget_s` seconds (the best, not the mean, because the
+    shared machine's noise only ever adds time; a millisecond kernel gets as many draws as a
+    reference solver's 3 calls of a second each)."""
     j = jax.jit(fn)
     jax.block_until_ready(j(*args))
-    best = float("inf")
-    for _ in range(repeat):
+    best, spent, calls = float("inf"), 0.0, 0
+    while calls < repeat or (spent < budget_s and calls < 100):
         t0 = time.perf_counter()
         jax.block_until_ready(j(*args))
-        best = min(best, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        best, spent, calls = min(best, dt), spent + dt, calls + 1
     return p / best
 
 
@@ -116,18 +125,18 @@ def step_rates(p: int) -> dict:
 
 
 def reference_rates(p: int, repeat: int = 3) -> dict:
-    """px/s of optimistix and of the paper's jaxopt configuration on each solver sub-problem (best of
-    `repeat` calls, like ours)."""
+    """px/s of optimistix and of the paper's jaxopt configuration on each solver sub-problem (timed by
+    the same rule as ours: best of at least `repeat` calls and of those within MIN_TIMED_S)."""
     b = make_batch(p, seed=1)
     pr = prepare(b)
     funs, resids, starts = objectives(b)
     out = {"jaxopt (paper configuration)": {}, "optimistix": {}}
     for sub in ("n_d", "rho_d", "n_s", "rho_s", "sigma"):
         d = {k: pr[k] for k in data_keys(sub)}
-        spp, _ = time_solver(make_solver(PAPER_CONFIGURATION[sub], funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat)
+        spp, _ = time_solver(make_solver(PAPER_CONFIGURATION[sub], funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat, MIN_TIMED_S)
         out["jaxopt (paper configuration)"][sub] = (1 / spp, PAPER_CONFIGURATION[sub])
         name = "optimistix LM" if sub == "sigma" else "optimistix BFGS"
-        spp, _ = time_solver(make_solver(name, funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat)
+        spp, _ = time_solver(make_solver(name, funs[sub], resids.get(sub), 500), starts[sub](pr), d, repeat, MIN_TIMED_S)
         out["optimistix"][sub] = (1 / spp, name)
     return out
 

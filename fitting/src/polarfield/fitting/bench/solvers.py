@@ -57,16 +57,18 @@ def make_solver(name: str, f, r, maxiter: int):
     return lambda x0, d: s.run(x0, d).params
 
 
-def time_solver(solve, x0, data, repeat: int = 1):
-    """(seconds per pixel, result) of ``jit(vmap(solve))``: the best of `repeat` timed calls after one
-    warm-up (compile) call (the best, as for the fitting core's own kernels in ``bench fit``)."""
+def time_solver(solve, x0, data, repeat: int = 1, budget_s: float = 0.0):
+    """(seconds per pixel, result) of ``jit(vmap(solve))``: the best of at least `repeat` timed calls
+    after one warm-up (compile) call, and of as many more as fit in `budget_s` seconds (the rule of
+    the fitting core's own kernels in ``bench fit``)."""
     fn = jax.jit(jax.vmap(solve))
     jax.block_until_ready(fn(x0, data))
-    best = float("inf")
-    for _ in range(repeat):
+    best, spent, calls = float("inf"), 0.0, 0
+    while calls < repeat or (spent < budget_s and calls < 100):
         t0 = time.perf_counter()
         x = jax.block_until_ready(fn(x0, data))
-        best = min(best, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        best, spent, calls = min(best, dt), spent + dt, calls + 1
     return best / x0.shape[0], x
 
 
