@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .problems import data_keys, make_batch, objectives, prepare
-from .solvers import PAPER_CONFIGURATION, make_solver, time_solver
+from .solvers import PAPER_CONFIGURATION, best_call_s, make_solver, time_solver
 
 GIB = 1024**3
 #: Each of our kernels is timed over at least this many seconds of calls (see `_rate`).
@@ -44,14 +44,7 @@ def _rate(fn, args, p, repeat=3, budget_s=MIN_TIMED_S):
     shared machine's noise only ever adds time; a millisecond kernel gets as many draws as a
     reference solver's 3 calls of a second each)."""
     j = jax.jit(fn)
-    jax.block_until_ready(j(*args))
-    best, spent, calls = float("inf"), 0.0, 0
-    while calls < repeat or (spent < budget_s and calls < 100):
-        t0 = time.perf_counter()
-        jax.block_until_ready(j(*args))
-        dt = time.perf_counter() - t0
-        best, spent, calls = min(best, dt), spent + dt, calls + 1
-    return p / best
+    return p / best_call_s(lambda: j(*args), repeat, budget_s)[0]
 
 
 def step_rates(p: int) -> dict:

@@ -62,14 +62,21 @@ def time_solver(solve, x0, data, repeat: int = 1, budget_s: float = 0.0):
     after one warm-up (compile) call, and of as many more as fit in `budget_s` seconds (the rule of
     the fitting core's own kernels in ``bench fit``)."""
     fn = jax.jit(jax.vmap(solve))
-    jax.block_until_ready(fn(x0, data))
-    best, spent, calls = float("inf"), 0.0, 0
+    best, x = best_call_s(lambda: fn(x0, data), repeat, budget_s)
+    return best / x0.shape[0], x
+
+
+def best_call_s(call, repeat: int, budget_s: float):
+    """(seconds, result) of the fastest of at least `repeat` calls of `call` and of as many more as
+    fit in `budget_s` seconds (at most 100), after one untimed warm-up (compile) call."""
+    jax.block_until_ready(call())
+    best, spent, calls, out = float("inf"), 0.0, 0, None
     while calls < repeat or (spent < budget_s and calls < 100):
         t0 = time.perf_counter()
-        x = jax.block_until_ready(fn(x0, data))
+        out = jax.block_until_ready(call())
         dt = time.perf_counter() - t0
         best, spent, calls = min(best, dt), spent + dt, calls + 1
-    return best / x0.shape[0], x
+    return best, out
 
 
 def table3(pixels: int = 128, maxiter: int = 500, solvers=JAXOPT_SOLVERS + ("optimistix BFGS", "optimistix LM"), subproblems=SUBPROBLEMS, log=None):
