@@ -17,11 +17,12 @@ the tangent frame ``t(n)`` of the reference-axis rule:
 
 ``dE = −½ dcos_o/cos_o + (c − ½) dcos_i/cos_i − e^{−2q₀} dU − e^{−2q₁} dV`` (``c = 1`` with the
 foreshortening cosine), ``U = (h·t)²/D``, ``V = (h·b)²/D``, ``D = (1 + h·n)/2`` (or ``(h·n)²``),
-and ``dφ = φ (dE − Σ_K φ² dE)`` for ``φ = f/||f||``.
+and ``dφ = φ (dE − Σ_K φ² dE)`` for ``φ = f/||f||``. The ``cos_o`` term is the same for every light
+of a pixel, so the normalisation cancels it and the code leaves it out.
 
 **Light subset (hot path).** The fit runs on the ``lights`` lights nearest the mirror direction of the
 starting normal (:func:`lights_near_mirror`: the rig light closest to it and its nearest neighbours
-by angle, from a table built once per batch), not on all ``N``. On noiseless data any subset that
+by angle, from a table built once per tile), not on all ``N``. On noiseless data any subset that
 constrains the lobe has the true ``(n, σ)`` as its optimum; the default 48 of Light Stage X's 346
 lights is a cone of ≈ 44° around the mirror direction, which holds a σ = 0.4 lobe out to about
 ``e^{-1}`` (half-vector angle ``atan 0.4 ≈ 22°``, twice that in light space; tested against the full
