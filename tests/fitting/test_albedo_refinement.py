@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from conftest import lambert, perturb, random_normals
+from synthetic_pixels import lambert, perturb, random_normals
 from polarfield.fitting.albedo_refinement import refine_diffuse_albedo
 
 

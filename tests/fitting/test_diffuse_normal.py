@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from conftest import lambert, perturb, random_normals
+from synthetic_pixels import lambert, perturb, random_normals
 from polarfield.fitting.codes import Code
 from polarfield.fitting.diffuse_normal import closed_form, correlation, fit_diffuse_normal
 from polarfield.fitting.linalg import angle_deg, normalize

@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from conftest import lambert, random_normals
+from synthetic_pixels import lambert, random_normals
 from polarfield.fitting.gradient_normals import diffuse_initial_normal, specular_initial_normal, synthesize_gradients
 from polarfield.fitting.initial_albedo import initial_diffuse_albedo
 from polarfield.fitting.linalg import angle_deg

@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from conftest import lambert, random_normals
+from synthetic_pixels import lambert, random_normals
 from polarfield.fitting.initial_albedo import initial_diffuse_albedo, initial_specular_albedo
 from polarfield.fitting.lights import fibonacci_sphere, uniform_solid_angles
 

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from conftest import random_normals
+from synthetic_pixels import random_normals
 from polarfield.fitting.albedo_refinement import refine_specular_albedo
 from polarfield.fitting.anisotropy import anisotropy_roughness
 from polarfield.fitting.initial_albedo import initial_specular_albedo

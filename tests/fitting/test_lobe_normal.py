@@ -2,7 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from conftest import perturb, random_normals
+from synthetic_pixels import perturb, random_normals
 from polarfield.fitting.linalg import angle_deg, normalize
 from polarfield.fitting.lobe_normal import fit_lobe_and_normal
 from polarfield.fitting.ward import lobe_geometry, tangent_frame, ward_from_geometry

@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from conftest import lambert, random_normals
+from synthetic_pixels import lambert, random_normals
 from polarfield.fitting.interreflection import interreflection
 from polarfield.fitting.occlusion import occlusion
 from polarfield.fitting.visibility import ambient_level, pack_bits, unpack_bits, visibility

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from conftest import perturb, random_normals
+from synthetic_pixels import perturb, random_normals
 from polarfield.fitting.linalg import angle_deg, normalize
 from polarfield.fitting.specular_normal import correlation, fit_specular_normal
 from polarfield.fitting.ward import tangent_frame, ward
