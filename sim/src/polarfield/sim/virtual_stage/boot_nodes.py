@@ -30,12 +30,12 @@ from pathlib import Path
 
 from polarfield.sim.virtual_stage import clib
 from polarfield.sim.virtual_stage.bus import frame_time_us
+from polarfield.sim.virtual_stage.loop import MAX_LAG_US, BackgroundLoop
 from polarfield.sim.virtual_stage.ports import VirtualPort
 
 LIB_NAME = "libpolarfield_boot.so"
 BUILD_HINT = "make -C firmware/boot test"
 _U32 = 0xFFFFFFFF
-_MAX_LAG_US = 200_000
 _HOST = -1
 #: Running modes of pf_bootsim_running (HEARTBEAT.mode numbers).
 MODE_OFF, MODE_BOOTLOADER, MODE_APP = 0, 1, 2
@@ -165,7 +165,7 @@ class _Slot:
         self.node, self.mailbox, self.wake, self.dirty = node, None, 0, True
 
 
-class BootStage:
+class BootStage(BackgroundLoop):
     """Boards running the bootloader's host build on one simulated bus, reachable from python-can.
 
     **Arguments:**
@@ -192,8 +192,7 @@ class BootStage:
         #: identifier → [start of its first frame, end of its last frame] on the bus, simulated µs
         self.span_by_id: dict[int, list[int]] = {}
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        BackgroundLoop.__init__(self, "boot-stage")
         self._actions: list[tuple[int, object]] = []
         self._drops: dict[int, object] = {}
         self.dropped: dict[int, int] = {}
@@ -227,29 +226,11 @@ class BootStage:
         with self._lock:
             return fn()
 
-    def start(self) -> "BootStage":
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="boot-stage", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-            self._thread = None
-
     def close(self) -> None:
         self.stop()
         for b in self.nodes.values():
             b.close()
         self.port.close()
-
-    def __enter__(self) -> "BootStage":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def run_for(self, duration_us: int) -> None:
         """Advance by `duration_us` in the calling thread without pacing (tests without a host)."""
@@ -272,7 +253,7 @@ class BootStage:
             if self.speed is None:
                 line = float("inf")
             else:
-                line = min(line, self.now_us + _MAX_LAG_US) + (wall - last) * self.speed * 1e6
+                line = min(line, self.now_us + MAX_LAG_US) + (wall - last) * self.speed * 1e6
             last = wall
             self._pull()
             with self._lock:

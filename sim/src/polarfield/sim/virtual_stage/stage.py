@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 from polarfield.sim.virtual_stage.bus import frame_time_us
 from polarfield.sim.virtual_stage.firmware import FirmwareNode
+from polarfield.sim.virtual_stage.loop import MAX_LAG_US, BackgroundLoop
 
 MASTER_NODE = 63
 _U32 = 0xFFFFFFFF
@@ -51,7 +52,6 @@ _HOST = -1
 _INJECT = -2
 #: Identifiers every node accepts (COMMAND, FRAME_SYNC, SYNC_FOLLOWUP, functional UDS).
 _BROADCAST_RX = frozenset({0x000, 0x080, 0x100, 0x5FF})
-_MAX_LAG_US = 200_000
 
 
 @dataclass
@@ -90,7 +90,7 @@ class _Timer:
     action: object = field(compare=False)
 
 
-class VirtualStage:
+class VirtualStage(BackgroundLoop):
     """Run the stage's boards and sync master on a simulated bus.
 
     **Arguments:**
@@ -166,8 +166,7 @@ class VirtualStage:
         # threading
         self.port = None
         self._lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        BackgroundLoop.__init__(self, "virtual-stage")
         self.wall_s = 0.0
 
     # ---- public API ----------------------------------------------------------------------------------
@@ -194,31 +193,12 @@ class VirtualStage:
         ``send(id, data, t_us)``."""
         self.port = port
 
-    def start(self) -> "VirtualStage":
-        """Run the simulation in a background thread."""
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="virtual-stage", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-            self._thread = None
-
     def close(self) -> None:
         self.stop()
         for n in self.nodes.values():
             n.fw.close()
         if self.port is not None and hasattr(self.port, "close"):
             self.port.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     def send_from_host(self, can_id: int, data: bytes) -> None:
         """Queue a frame from the host adapter (for ports and tests)."""
@@ -248,10 +228,10 @@ class VirtualStage:
                 continue
             wall = time.perf_counter()
             speed = self.diag_speed if wall < self._diag_until else self.speed
-            line = float("inf") if speed is None else (min(line, self.now_us + _MAX_LAG_US) + (wall - last) * speed * 1e6)
+            line = float("inf") if speed is None else (min(line, self.now_us + MAX_LAG_US) + (wall - last) * speed * 1e6)
             last = wall
-            if line - self.now_us > _MAX_LAG_US:  # behind: do not compress later host pauses
-                line = self.now_us + _MAX_LAG_US
+            if line - self.now_us > MAX_LAG_US:  # behind: do not compress later host pauses
+                line = self.now_us + MAX_LAG_US
             self._pull_host(min(line, self._next_event_time_locked()))
             with self._lock:
                 t = self._next_event_time()
@@ -276,7 +256,7 @@ class VirtualStage:
             if self.diag_speed is not None and any(0x5FF <= i <= 0x63F for i, _ in frames):
                 self._diag_until = time.perf_counter() + self.diag_hold_s
             with self._lock:
-                t = max(self.now_us, int(min(arrival_us, self.now_us + _MAX_LAG_US)))
+                t = max(self.now_us, int(min(arrival_us, self.now_us + MAX_LAG_US)))
                 for can_id, data in frames:
                     self._host_q.append((t, can_id, data))
 
