@@ -79,8 +79,8 @@ def test_default_iterations_converge_from_eq13_offset(lights, rng):
 
 
 def test_light_subset_has_the_same_optimum_as_all_lights(lights, rng):
-    """The hot path fits on the 64 lights nearest the mirror direction; on noiseless data its optimum
-    is the full-set optimum (normal to < 0.01°, σ to 0.1 %), and the truth."""
+    """The hot path fits on the LOBE_LIGHTS (48) lights nearest the mirror direction; on noiseless
+    data its optimum is the full-set optimum (normal to < 0.01°, σ to 0.1 %), and the truth."""
     from polarfield.fitting.lobe_normal import LOBE_LIGHTS
 
     d, n, wo, sx, sy, sig = render(lights, rng, 64)

@@ -100,8 +100,9 @@ def symmetric(upper, k: int):
 
 
 def _cholesky_upper(upper, b, k: int):
-    """:func:`cholesky_solve` on the upper triangle and right-hand side as tuples of ``(P,)`` arrays
-    (no ``(P, k, k)`` array is built: every entry stays a separate, fusible elementwise value)."""
+    """Solve the SPD system given by its row-major upper triangle and right-hand side (tuples of
+    ``(P,)`` arrays) by an unrolled Cholesky (k static, small). No ``(P, k, k)`` array is built:
+    every entry stays a separate, fusible elementwise value; non-positive pivots give 0."""
     L = [[None] * k for _ in range(k)]
     ok = None
     for i in range(k):
