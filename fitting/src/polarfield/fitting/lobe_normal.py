@@ -26,8 +26,8 @@ by angle, from a table built once per tile), not on all ``N``. On noiseless data
 constrains the lobe has the true ``(n, σ)`` as its optimum; the default 48 of Light Stage X's 346
 lights is a cone of ≈ 44° around the mirror direction, which holds a σ = 0.4 lobe out to about
 ``e^{-1}`` (half-vector angle ``atan 0.4 ≈ 22°``, twice that in light space; tested against the full
-set, and 64 lights gave the same figures on the simulator's scenes at 4/3 the cost). ``lights=0``
-uses every light.
+set, and 64 lights gave the simulator's scenes the same figures within 0.5 % at 4/3 the cost).
+``lights=0`` uses every light.
 """
 
 from __future__ import annotations
