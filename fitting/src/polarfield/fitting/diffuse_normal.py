@@ -70,9 +70,24 @@ def correlation(normal: Float[Array, "P 3"], signal: Float[Array, "N P"], direct
 
 def closed_form(signal: Float[Array, "N P"], directions: Float[Array, "N 3"], mask: Float[Array, "N P"]):
     """Exact maximiser of ``C_d`` for a fixed lit set: ``N(B⁻¹a)``, its ``C_d*`` and a validity flag."""
-    sig = signal.T
-    x, a, ok = _solve_lit(sig, directions.astype(signal.dtype), mask.T)
-    return normalize(x), _correlation_at(a, x, ok, sig, mask.T), ok
+    return closed_form_px(signal.T, directions.astype(signal.dtype), mask.T)
+
+
+def closed_form_px(signal_px: Float[Array, "P N"], directions: Float[Array, "N 3"], mask_px: Float[Array, "P N"]):
+    """:func:`closed_form` on pixel-major signal and lit set (the hot path's layout, :func:`_solve_lit`)."""
+    x, a, ok = _solve_lit(signal_px, directions, mask_px)
+    return normalize(x), _correlation_at(a, x, ok, signal_px, mask_px), ok
+
+
+def lit_set_px(normal: Float[Array, "P 3"], directions: Float[Array, "N 3"], prefilter: bool = True, visible_px=None):
+    """``(P, N)`` lit set: the pre-filter ``n·ω_k > 0`` (§4.6; every light without it), ANDed with
+    `visible_px` when given. ``n·ω`` as fused products (a K = 3 GEMM is slower on CPU)."""
+    if prefilter:
+        mask = (normal[:, 0:1] * directions[None, :, 0] + normal[:, 1:2] * directions[None, :, 1]
+                + normal[:, 2:3] * directions[None, :, 2]) > 0
+    else:
+        mask = jnp.ones((normal.shape[0], directions.shape[0]), bool)
+    return mask if visible_px is None else mask & visible_px
 
 
 def _solve_lit(signal_px, directions, mask_px):
@@ -148,14 +163,8 @@ def _active_set(signal, directions, normal_init, iterations, fixed_set, visible,
     sig = signal.T  # pixel-major for the loop (see _solve_lit)
     vis = None if visible is None else visible.T
 
-    lx, ly, lz = (directions[None, :, c] for c in range(3))
-
-    def lit(n):  # (P, N); n·ω elementwise (a K = 3 GEMM is slower than the fused products)
-        if not prefilter:
-            mask = jnp.ones((n.shape[0], directions.shape[0]), bool)
-        else:
-            mask = (n[:, 0:1] * lx + n[:, 1:2] * ly + n[:, 2:3] * lz) > 0
-        return mask if vis is None else mask & vis
+    def lit(n):  # (P, N)
+        return lit_set_px(n, directions, prefilter, vis)
 
     def body(carry, _):
         # The lit set of the next step is computed once, from the normal this step returns.

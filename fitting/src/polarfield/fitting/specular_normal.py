@@ -86,16 +86,12 @@ def fit_specular_normal(
     dt = signal.dtype
     directions = directions.astype(dt)
     if solver == "closed_form" and not clamp:
-        # pixel-major, like the active set (diffuse_normal._solve_lit)
+        # pixel-major, like the active set; prefilter=False is the ablation without n·ω > 0 (App. B)
         sig = signal.T
-        if prefilter:
-            mask_px = (sum(normal_init[:, c:c + 1] * directions[None, :, c] for c in range(3))) > 0
-        else:  # ablation: no n·ω > 0 pre-filter (App. B)
-            mask_px = jnp.ones(sig.shape, bool)
-        x, a, ok = diffuse_normal._solve_lit(sig, directions, mask_px)
-        c = diffuse_normal._correlation_at(a, x, ok, sig, mask_px)
+        mask_px = diffuse_normal.lit_set_px(normal_init, directions, prefilter)
+        r, c, ok = diffuse_normal.closed_form_px(sig, directions, mask_px)
         has = jnp.sum(jnp.where(mask_px, sig * sig, 0), -1) > 0
-        n = normalize(normalize(x) + omega_o, fallback=normal_init)
+        n = normalize(r + omega_o, fallback=normal_init)
         n = jnp.where(ok[:, None], n, normal_init)
         code = flag(~has, Code.NO_SPECULAR) | flag(has & ~ok, Code.DEGENERATE) | flag(has & ok & (c <= 0), Code.NONPOSITIVE_CORRELATION)
         return SpecularNormal(n, jnp.where(has & ok, c, 0), jnp.zeros_like(c), code)
