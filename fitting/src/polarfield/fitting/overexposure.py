@@ -138,9 +138,12 @@ def remove_overexposure(
     if not caps:
         return jax.lax.fori_loop(0, iterations, lambda _, lam: step(lam, d), signal)
 
-    def on_columns(lam, active):
-        """One iteration, searching only the `active` columns when few enough to gather; returns
-        the new signals and which columns changed."""
+    def on_columns(lam, active, report: bool):
+        """One iteration, searching only the `active` columns when few enough to gather; returns the
+        new signals and, when `report`, which columns changed (else None: the last iteration)."""
+        def changed_cols(out, before):
+            return jnp.any(out != before, axis=0) if report else None
+
         def few(cap):
             def go(x):
                 # Padding repeats column 0; every copy gives the same result, so the scatter is exact.
@@ -148,13 +151,13 @@ def remove_overexposure(
                 dd = d[:, idx] if d.shape[1] > 1 else d
                 sub = x[:, idx]
                 out = step(sub, dd)
-                changed = jnp.zeros((cols,), bool).at[idx].max(jnp.any(out != sub, axis=0))
+                changed = None if not report else jnp.zeros((cols,), bool).at[idx].max(changed_cols(out, sub))
                 return x.at[:, idx].set(out), changed
             return go
 
         def every(x):
             out = step(x, d)
-            return out, jnp.any(out != x, axis=0)
+            return out, changed_cols(out, x)
 
         branches = [few(c) for c in caps] + [every]
         which = jnp.searchsorted(jnp.asarray(caps), jnp.sum(active))  # first capacity >= count, else all
@@ -165,7 +168,7 @@ def remove_overexposure(
     active = ~_no_top_gap(signal, eps, depth)
     lam = signal
     for it in range(iterations):
-        lam, active = on_columns(lam, active)
+        lam, active = on_columns(lam, active, report=it + 1 < iterations)
     return lam
 
 
