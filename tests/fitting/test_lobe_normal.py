@@ -40,7 +40,8 @@ def test_analytic_jacobian_matches_autodiff(lights, rng):
     n0 = jnp.asarray(perturb(rng, np.asarray(n), 4))
     from polarfield.fitting.lm import symmetric
 
-    evaluate, cost, update, _, start = problem(sig, d, wo, n0, REF)
+    pb = problem(sig, d, wo, n0, REF)
+    evaluate, cost, update, start = pb.evaluate, pb.cost, pb.update, pb.start
     x0 = start(n0, jnp.log(jnp.asarray([[0.25, 0.2], [0.15, 0.3], [0.3, 0.3]])))
     _, upper, jtr = evaluate(x0)
     jtj, jtr = symmetric(upper, 4), jnp.stack(jtr, -1)

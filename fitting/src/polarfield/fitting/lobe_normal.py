@@ -32,7 +32,7 @@ set, and 64 lights gave the simulator's scenes the same figures within 0.5 % at 
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -89,14 +89,25 @@ class LobeNormal(NamedTuple):
     code: Int[Array, " P"]
 
 
+class JointProblem(NamedTuple):
+    """The joint fit as :func:`problem` builds it (the functions share the pixels' fixed data)."""
+
+    evaluate: Callable  # x (, geometry) -> (cost, JᵀJ upper triangle, Jᵀr), for lm_rows
+    cost: Callable  # x (, geometry) -> cost
+    update: Callable  # (x, d) -> x'
+    has: object  # (P,) pixels with a specular signal on the lit set
+    start: Callable  # (n (P, 3), q (P, 2)) -> x
+    geometry: Callable  # n rows -> the σ-independent part of the lobe (to share across σ values)
+
+
 def problem(signal, directions, omega_o, normal_init, reference_axis, form: str = "paper", ward_cos: bool = True,
             lights: int = LOBE_LIGHTS, table=None):
-    """The least-squares problem of the joint fit: ``(evaluate, cost, update, has, start)`` for
-    :func:`lm_rows`. The state is a tuple of ``(P,)`` rows, ``(n_x, n_y, n_z, log σ_x, log σ_y)``
-    followed by the tangent basis ``e1, e2`` of ``n`` (the step's plane, derived by `update`);
-    ``start(n (P,3), q (P,2))`` builds it. The lit set is fixed from `normal_init`, on the `lights`
-    lights nearest its mirror direction (0: all). Per-pixel vectors are kept as three rows
-    (:mod:`.vec3`), light-by-pixel values as ``(m, P)`` arrays."""
+    """The least-squares problem of the joint fit (:class:`JointProblem`) for :func:`lm_rows`. The
+    state is a tuple of ``(P,)`` rows, ``(n_x, n_y, n_z, log σ_x, log σ_y)`` followed by the tangent
+    basis ``e1, e2`` of ``n`` (the step's plane, derived by `update`); ``start(n (P,3), q (P,2))``
+    builds it. The lit set is fixed from `normal_init`, on the `lights` lights nearest its mirror
+    direction (0: all). Per-pixel vectors are kept as three rows (:mod:`.vec3`), light-by-pixel
+    values as ``(m, P)`` arrays."""
     dt = signal.dtype
     L = directions.astype(dt)
     if 0 < lights < L.shape[0]:
@@ -201,8 +212,7 @@ def problem(signal, directions, omega_o, normal_init, reference_axis, form: str 
         b1, b2 = v3.tangent_basis(n2)
         return (*n2, *q2, *b1, *b2)
 
-    evaluate.geometry = geometry
-    return evaluate, cost, update, has, start
+    return JointProblem(evaluate, cost, update, has, start, geometry)
 
 
 def fit_lobe_and_normal(
@@ -221,7 +231,8 @@ def fit_lobe_and_normal(
     """Jointly refine ``n_s`` and σ; see the module docstring. Inputs as in :func:`fit_sigma`;
     `sigma_init` ``None`` starts from the best isotropic width of :data:`INIT_GRID` at `normal_init`
     (A24), evaluated on the same light subset."""
-    evaluate, cost, update, has, start = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos, lights, table)
+    evaluate, cost, update, has, start, geometry = problem(signal, directions, omega_o, normal_init, reference_axis, form, ward_cos,
+                                                           lights, table)
     lo, hi = float(np.log(SIGMA_MIN)), float(np.log(SIGMA_MAX))
     g0 = None
     if sigma_init is None:
@@ -230,7 +241,7 @@ def fit_lobe_and_normal(
         n0 = v3.split(normal_init.astype(dt))
         best_c = jnp.full((p,), jnp.inf, dt)
         best_q = jnp.full((p,), np.log(0.2), dt)
-        g0 = evaluate.geometry(n0)  # the grid's normal is fixed: its geometry once
+        g0 = geometry(n0)  # the grid's normal is fixed: its geometry once
         for s in INIT_GRID:
             qs = jnp.full((p,), np.log(s), dt)
             c = cost((*n0, qs, qs), g0)
