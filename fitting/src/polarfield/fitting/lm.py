@@ -48,32 +48,34 @@ def lm2(
     (the Jacobian at a candidate is computed together with its cost, so each iteration costs one
     evaluation)."""
 
-    def solve(h, g, lam):
-        a, b, c = h
-        return _solve2(a * (1 + lam) + 1e-12, b, c * (1 + lam) + 1e-12, -g[0], -g[1])
-
-    return _loop(x0, evaluate, update, iterations, lam0, gtol, solve, lambda g: jnp.sqrt(g[0] * g[0] + g[1] * g[1]))
-
-
-def _loop(x0, evaluate, update, iterations, lam0, gtol, solve, gnorm):
     def body(_, carry):
         x, lam, f, h, g = carry
-        d = solve(h, g, lam)
-        xn = update(x, *d) if isinstance(d, tuple) else update(x, d)
+        a, b, c = h
+        d0, d1 = _solve2(a * (1 + lam) + 1e-12, b, c * (1 + lam) + 1e-12, -g[0], -g[1])
+        xn = update(x, d0, d1)
         fn, hn, gn = evaluate(xn)
-        ok = jnp.isfinite(fn) & (fn < f)
+        ok = _improves(fn, f)
         pick = lambda new, old: jnp.where(_bcast(ok, new), new, old)  # noqa: E731
         x = jax.tree_util.tree_map(pick, xn, x)
         h = jax.tree_util.tree_map(pick, hn, h)
         g = jax.tree_util.tree_map(pick, gn, g)
-        lam = jnp.clip(jnp.where(ok, lam * 0.3, lam * 10), 1e-9, 1e9)
-        return x, lam, jnp.where(ok, fn, f), h, g
+        return x, _next_damping(ok, lam), jnp.where(ok, fn, f), h, g
 
     f0, h0, g0 = evaluate(x0)
     p = f0.shape[0]
     x, _, f, _, g = jax.lax.fori_loop(0, iterations, body, (x0, jnp.full((p,), lam0, f0.dtype), f0, h0, g0))
-    err = 2 * gnorm(g)
+    err = 2 * jnp.sqrt(g[0] * g[0] + g[1] * g[1])
     return LMResult(x, f, err, err <= gtol)
+
+
+def _improves(cost_new, cost):
+    """The step is taken where the cost decreases (and stays finite)."""
+    return jnp.isfinite(cost_new) & (cost_new < cost)
+
+
+def _next_damping(ok, lam):
+    """Marquardt's schedule: λ × 0.3 after a taken step, × 10 after a refused one, in [1e-9, 1e9]."""
+    return jnp.clip(jnp.where(ok, lam * 0.3, lam * 10), 1e-9, 1e9)
 
 
 def _bcast(ok, like):
@@ -164,9 +166,9 @@ def lm_rows(x0: tuple, evaluate: Callable, update: Callable, iterations: int, la
         d = _cholesky_upper(tuple(damped), tuple(-gi for gi in g), k)
         xn = update(x, d)
         fn, hn, gn = evaluate(xn)
-        ok = jnp.isfinite(fn) & (fn < f)
+        ok = _improves(fn, f)
         rows = jnp.where(ok[None, :], pack(xn, fn, hn, gn), rows)
-        return rows, jnp.clip(jnp.where(ok, lam * 0.3, lam * 10), 1e-9, 1e9)
+        return rows, _next_damping(ok, lam)
 
     rows0 = pack(x0, f0, h0, g0)
     rows, _ = jax.lax.fori_loop(0, iterations, body, (rows0, jnp.full(f0.shape, lam0, rows0.dtype)))
