@@ -53,7 +53,7 @@ def step_rates(p: int) -> dict:
     from .. import interreflection as IR, lobe_fit as LF, lobe_normal as LN, occlusion as OC, overexposure as O
     from .. import separation, specular_normal as S, visibility as V, ward as W
     from ..linalg import gray
-    from ..pipeline import FitConfig, Rig, fit_batch
+    from ..pipeline import FitConfig, Rig, fit_batch, lobe_table
 
     b = make_batch(p)
     pr = prepare(b)
@@ -82,7 +82,7 @@ def step_rates(p: int) -> dict:
     r["lobe sigma (Eq 15, LM)"] = _rate(sig, (gs, ns), p)
     # As the pipeline runs it: from the Eq 13 normal and the isotropic-grid σ start, the light
     # table built once per tile and passed in.
-    table = LN.lobe_neighbourhoods(b.dirs_s, LN.LOBE_LIGHTS)
+    table = lobe_table(b.dirs_s, FitConfig())
     r["joint n_s + sigma refinement (LM)"] = _rate(lambda g, n, t: LN.fit_lobe_and_normal(g, b.dirs_s, b.omega_o, n, None, b.reference_axis, table=t),
                                                    (gs, ns, table), p)
     r["albedo refinement (Eq 16-17)"] = _rate(lambda l, g: (AR.refine_diffuse_albedo(l, b.dirs_d, pr["n_d0"]), AR.refine_specular_albedo(g, pr["lobe"].T)), (ld, gs), p)
